@@ -1,0 +1,18 @@
+"""racing_lib: the models and planner of "Local NMPC on Global Optimised Path for
+Autonomous Racing" (Kalaria, Maheshwari, Jha, Issar, Chakravarty, Anwar, Tovar).
+
+Modules, one idea each, following the paper's sections:
+
+- :mod:`racing_lib.params`     vehicle, tyre and drafting parameters (SI units, sources)
+- :mod:`racing_lib.tire`       load-dependent Pacejka lateral force (Eq. 2)
+- :mod:`racing_lib.drafting`   drafting drag factor alpha_cd (Sec. III-C)
+- :mod:`racing_lib.vehicle`    dynamic bicycle model with lift and drag (Eq. 1), RK4
+- :mod:`racing_lib.track`      tracks: centreline, widths, boundaries, loaders
+- :mod:`racing_lib.plotting`   one look for every figure
+- :mod:`racing_lib.cli`        the ``racing-lib`` command
+"""
+
+from racing_lib.params import DraftingParams, TireParams, VehicleParams, av21
+
+__all__ = ["DraftingParams", "TireParams", "VehicleParams", "av21", "__version__"]
+__version__ = "0.1.0"

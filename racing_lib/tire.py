@@ -1,0 +1,62 @@
+"""Load-dependent Pacejka lateral tyre force, paper Eq. 2 (Sec. III-B).
+
+One function, :func:`lateral_force`, written once: it takes floats, numpy arrays (which
+broadcast) or CasADi symbols, so the NLPs, the simulator and the plots share it.
+
+The bicycle model has one tyre per axle. :func:`axle_lateral_force` maps the axle to the
+real car: the axle load is shared equally by its ``tyres_per_axle`` tyres (no load
+transfer, as the paper assumes), each tyre gives Eq. 2 at that load, and the axle force is
+their sum. Because Eq. 2 is load-sensitive this is not the same as one tyre at the whole
+axle load.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from racing_lib._ops import ops_for
+from racing_lib.params import TireParams
+
+
+def lateral_force(alpha: Any, fz: Any, tire: TireParams) -> Any:
+    """Lateral force of one tyre, paper Eq. 2 exactly as written.
+
+    Args:
+        alpha: slip angle [rad], positive gives a positive force (paper convention).
+        fz: vertical load of the tyre [N].
+        tire: coefficients, stored in the paper's sign convention.
+
+    Returns:
+        F_y [N], of the type of the inputs (float/numpy broadcast, or CasADi).
+    """
+    op = ops_for(alpha, fz)
+    dfz = (fz - tire.fz0) / tire.fz0  # Eq. 2.1
+    s_hy = tire.phy1 + tire.phy2 * dfz  # Eq. 2.2
+    s_vy = fz * (tire.pvy1 + tire.pvy2 * dfz)  # Eq. 2.3
+    alpha_y = alpha + s_hy  # Eq. 2.4
+    c_y = tire.pcy1  # Eq. 2.5
+    mu_y = tire.pdy1 + tire.pdy2 * dfz  # Eq. 2.7
+    d_y = mu_y * fz  # Eq. 2.6
+    e_y = (tire.pey1 + tire.pey2 * dfz + tire.pey3 * dfz**2) * (
+        1 - tire.pey4 * op.sign(alpha_y)
+    )  # Eq. 2.8
+    k_ya = tire.pky1 * tire.fz0 * op.sin(2 * op.atan(fz / (tire.pky2 * tire.fz0)))  # Eq. 2.9
+    b_y = k_ya / (c_y * d_y + tire.eps)  # Eq. 2.10
+    b_alpha = b_y * alpha_y
+    return d_y * op.sin(c_y * op.atan(b_alpha - e_y * (b_alpha - op.atan(b_alpha)))) + s_vy
+
+
+def friction_coefficient(fz: Any, tire: TireParams) -> Any:
+    """mu_y = P_Dy1 + P_Dy2 df_z, Eq. 2.7: peak lateral force over load [-]."""
+    return tire.pdy1 + tire.pdy2 * (fz - tire.fz0) / tire.fz0
+
+
+def cornering_stiffness(fz: Any, tire: TireParams) -> Any:
+    """K_ya = P_Ky1 F_z0 sin(2 atan(F_z / (P_Ky2 F_z0))), Eq. 2.9 [N/rad]."""
+    op = ops_for(fz)
+    return tire.pky1 * tire.fz0 * op.sin(2 * op.atan(fz / (tire.pky2 * tire.fz0)))
+
+
+def axle_lateral_force(alpha: Any, axle_load: Any, tire: TireParams, tyres: int = 2) -> Any:
+    """Lateral force of one bicycle-model axle: ``tyres`` tyres sharing ``axle_load`` [N]."""
+    return tyres * lateral_force(alpha, axle_load / tyres, tire)
