@@ -167,7 +167,7 @@ class VehicleModel:
     def forces(self, state: Any, control: Any, alpha_cd: float = 1.0) -> dict[str, float]:
         """Slip angles and forces at one state, as floats (see :func:`forces`)."""
         out = self.force_function(state, control, alpha_cd)
-        return {k: float(v) for k, v in zip(FORCE_NAMES, out)}
+        return {k: float(v) for k, v in zip(FORCE_NAMES, out, strict=True)}
 
     def simulate(self, x0: Any, controls: Callable[[float, np.ndarray], Any] | Any,
                  dt: float, steps: int | None = None, substeps: int = 1,
