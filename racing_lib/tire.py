@@ -5,9 +5,11 @@ broadcast) or CasADi symbols, so the NLPs, the simulator and the plots share it.
 
 The bicycle model has one tyre per axle. :func:`axle_lateral_force` maps the axle to the
 real car: the axle load is shared equally by its ``tyres_per_axle`` tyres (no load
-transfer, as the paper assumes), each tyre gives Eq. 2 at that load, and the axle force is
-their sum. Because Eq. 2 is load-sensitive this is not the same as one tyre at the whole
-axle load.
+transfer, as the paper assumes) and each tyre gives Eq. 2 at that load. Because Eq. 2 is
+load-sensitive this is not the same as one tyre at the whole axle load. The tyres on the
+left of the car are mounted as mirror images of those on the right, so a left tyre gives
+-F_y(-alpha): the pair's force is odd in alpha and the file's offsets (S_Hy, S_Vy, the
+asymmetry P_Ey4) cancel at zero slip instead of pulling a car that runs straight.
 """
 
 from __future__ import annotations
@@ -58,5 +60,12 @@ def cornering_stiffness(fz: Any, tire: TireParams) -> Any:
 
 
 def axle_lateral_force(alpha: Any, axle_load: Any, tire: TireParams, tyres: int = 2) -> Any:
-    """Lateral force of one bicycle-model axle: ``tyres`` tyres sharing ``axle_load`` [N]."""
-    return tyres * lateral_force(alpha, axle_load / tyres, tire)
+    """Lateral force of one bicycle-model axle [N].
+
+    ``tyres`` tyres share ``axle_load`` [N] equally; half of them (the left side) are
+    mounted mirrored and give -F_y(-alpha). With ``tyres=1`` this is Eq. 2 itself.
+    """
+    load = axle_load / tyres
+    mirrored = tyres // 2
+    return ((tyres - mirrored) * lateral_force(alpha, load, tire)
+            - mirrored * lateral_force(-alpha, load, tire))

@@ -76,3 +76,11 @@ def test_two_tyres_at_half_load_beat_one_tyre_at_full_load():
     two = axle_lateral_force(0.1, 6000.0, TIRE, tyres=2)
     one = lateral_force(0.1, 6000.0, TIRE)
     assert two > one
+
+
+def test_a_mirrored_pair_cancels_the_offsets_at_zero_slip():
+    assert axle_lateral_force(0.0, 6000.0, TIRE, tyres=2) == pytest.approx(0.0, abs=1e-9)
+    assert axle_lateral_force(0.05, 6000.0, TIRE) == pytest.approx(
+        -axle_lateral_force(-0.05, 6000.0, TIRE))
+    # A single tyre keeps Eq. 2 as it is, offsets included.
+    assert axle_lateral_force(0.0, 3000.0, TIRE, tyres=1) == lateral_force(0.0, 3000.0, TIRE)
