@@ -1,0 +1,150 @@
+# racing_lib: set-up, tests and the book.
+#
+#   make book    build the book (book/_build/html/intro.html)
+#   make test    lint, unit tests, every notebook, strict book build, browser check
+#
+# On a fresh machine these two commands are the whole set-up: the first one
+# creates the virtualenv $(VENV), installs the package with its extras and
+# fetches the book's JavaScript from the npm registry. `make help` lists the
+# other targets. Variables can be overridden: `make test VENV=/tmp/venv`.
+
+SHELL := bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+MAKEFLAGS += --no-print-directory
+
+PYTHON ?= python3
+VENV ?= .venv
+EXTRAS ?= book,test,dev
+BIN := $(VENV)/bin
+# Install once, then again only when pyproject.toml changes or the venv is new.
+# The stamp lives in this checkout (build/stamps/, one per venv path), so a
+# venv shared by two checkouts gets the editable install of the one in use.
+STAMP := build/stamps/venv$(subst /,_,$(abspath $(VENV)))
+
+NPM ?= npm
+BOOK := book
+HTML := $(BOOK)/_build/html
+NODE_STAMP := $(BOOK)/node_modules/.racing_lib-npm-ci
+ASSETS := $(BOOK)/_offline/vendor/MANIFEST.json
+
+# Jupyter Book flags: `make book` keeps going on warnings; `make test` builds
+# every page afresh (--all, so that warnings of unchanged pages are reported
+# again) and turns warnings into errors.
+BOOK_FLAGS ?= -n --keep-going
+STRICT_BOOK_FLAGS ?= --all -W -n --keep-going
+# Set ALLOW_MISSING_CHAPTERS=1 to build with the chapters of _toc.yml whose
+# file does not exist (yet) left out; by default a missing chapter is an error.
+ALLOW_MISSING_CHAPTERS ?=
+PARTIAL_TOC := $(BOOK)/_build/_toc.partial.yml
+TOC_ARGS = $(if $(ALLOW_MISSING_CHAPTERS),--toc $(PARTIAL_TOC),)
+
+# pytest: each run writes a JUnit report; `make test` sums them up at the end.
+REPORTS ?= build/test-reports
+PYTEST_ARGS ?=
+# nbval: the longest a single notebook cell may run [s].
+NBVAL_CELL_TIMEOUT ?= 900
+NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
+
+.PHONY: help venv lint unit nbval book book-strict book-assets book-toc \
+        check-offline browser-check chromium test clean distclean
+
+help:
+	@echo "make book           build the book into $(HTML)"
+	@echo "make test           ruff, unit tests, nbval on notebooks/, strict book build, browser check"
+	@echo "make lint           ruff check ."
+	@echo "make unit           pytest tests"
+	@echo "make nbval          pytest --nbval-lax notebooks/ (cell timeout $(NBVAL_CELL_TIMEOUT) s)"
+	@echo "make book-assets    npm ci in book/ and copy MathJax, RequireJS, widget manager to book/_offline"
+	@echo "make browser-check  headless Chromium renders the built book (installs chromium when root)"
+	@echo "make clean          remove build output (keeps $(VENV) and book/node_modules)"
+	@echo "make distclean      clean, and remove $(VENV) and book/node_modules"
+	@echo "variables: VENV=$(VENV) PYTHON=$(PYTHON) EXTRAS=$(EXTRAS) ALLOW_MISSING_CHAPTERS=$(ALLOW_MISSING_CHAPTERS)"
+
+# --- environment -------------------------------------------------------------
+
+$(VENV)/pyvenv.cfg:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml $(VENV)/pyvenv.cfg
+	$(BIN)/python -m pip install --disable-pip-version-check -q -e '.[$(EXTRAS)]'
+	@mkdir -p $(dir $@) && touch $@
+
+venv: $(STAMP)
+
+$(NODE_STAMP): $(BOOK)/package.json $(BOOK)/package-lock.json
+	cd $(BOOK) && $(NPM) ci --ignore-scripts --no-audit --no-fund
+	@touch $@
+
+$(ASSETS): $(NODE_STAMP) scripts/book_assets.py scripts/book_js/widgets-mathjax3.js
+	$(PYTHON) scripts/book_assets.py $(BOOK)
+
+book-assets: $(ASSETS)
+
+# --- checks ------------------------------------------------------------------
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+unit: $(STAMP)
+	$(BIN)/pytest tests --junitxml=$(REPORTS)/unit.xml $(PYTEST_ARGS)
+
+nbval: $(STAMP)
+ifeq ($(NOTEBOOKS),)
+	@echo "nbval: no notebooks in notebooks/ - nothing to run"
+else
+	$(BIN)/pytest --nbval-lax --nbval-current-env \
+	    --nbval-cell-timeout=$(NBVAL_CELL_TIMEOUT) \
+	    --junitxml=$(REPORTS)/nbval.xml $(PYTEST_ARGS) $(NOTEBOOKS)
+endif
+
+# --- book --------------------------------------------------------------------
+
+book-toc: $(STAMP)
+	$(BIN)/python scripts/book_toc.py $(BOOK) \
+	    $(if $(ALLOW_MISSING_CHAPTERS),--partial $(PARTIAL_TOC),)
+
+book: $(STAMP) $(ASSETS) book-toc
+	$(BIN)/jupyter-book build $(BOOK) $(BOOK_FLAGS) $(TOC_ARGS)
+	$(BIN)/python scripts/check_offline.py $(HTML)
+	@echo "book: open $(HTML)/intro.html"
+
+book-strict: $(STAMP) $(ASSETS) book-toc
+	$(BIN)/jupyter-book build $(BOOK) $(STRICT_BOOK_FLAGS) $(TOC_ARGS)
+	$(BIN)/python scripts/check_offline.py $(HTML)
+
+check-offline: $(STAMP)
+	$(BIN)/python scripts/check_offline.py $(HTML)
+
+# Headless Chromium opens every page of the built book (build it first).
+# chromium is installed from Debian when missing and we are root (as in CI);
+# otherwise tests/test_book_browser.py skips and says why (fails when CI=true).
+chromium:
+	@bash scripts/ensure_chromium.sh
+
+browser-check: $(STAMP) chromium
+	RACING_LIB_BOOK_HTML="$(abspath $(HTML))" \
+	    $(BIN)/pytest tests/test_book_browser.py \
+	    --junitxml=$(REPORTS)/browser.xml $(PYTEST_ARGS)
+
+# --- everything, in order; stops at the first step that fails ---------------
+
+test: $(STAMP)
+	@rm -rf $(REPORTS)
+	@t0=$$SECONDS; \
+	for step in lint unit nbval book-strict browser-check; do \
+	    t=$$SECONDS; \
+	    echo "=== make test: $$step ==="; \
+	    $(MAKE) $$step || { echo "=== make test: $$step FAILED ==="; exit 1; }; \
+	    echo "=== make test: $$step done in $$((SECONDS - t)) s ==="; \
+	done; \
+	echo "=== make test: all steps passed in $$((SECONDS - t0)) s ==="
+	@$(BIN)/python scripts/test_summary.py $(REPORTS)
+
+# --- cleaning ----------------------------------------------------------------
+
+clean:
+	rm -rf $(BOOK)/_build $(BOOK)/_offline $(REPORTS) .pytest_cache .ruff_cache
+
+distclean: clean
+	rm -rf $(VENV) $(BOOK)/node_modules build/stamps

@@ -1,0 +1,17 @@
+# Table of contents of the racing_lib book (Jupyter Book 1, sphinx-external-toc).
+# The chapters are the notebooks in notebooks/ at the repository root; the
+# committed symlink book/notebooks -> ../notebooks puts them inside the book
+# folder, where Jupyter Book needs its sources. tests/test_packaging.py checks
+# that every file named here exists.
+format: jb-book
+root: intro
+parts:
+  - caption: Models
+    chapters:
+      - file: notebooks/01_vehicle_model
+      - file: notebooks/02_pacejka_load_sensitivity
+      - file: notebooks/03_drafting
+  - caption: Notes
+    chapters:
+      - file: errata
+      - file: references
