@@ -41,11 +41,12 @@ BOOK_HTML = os.environ.get("RACING_LIB_BOOK_HTML", "")
 STRICT = bool(os.environ.get("CI")) or bool(os.environ.get("RACING_LIB_REQUIRE_BROWSER"))
 VIRTUAL_TIME_MS = int(os.environ.get("RACING_LIB_BROWSER_BUDGET_MS", "15000"))
 
-pytestmark = pytest.mark.skipif(
-    not BOOK_HTML,
-    reason="browser check of the built book: run `make browser-check` (or `make test`), "
-    "which builds nothing itself but sets RACING_LIB_BOOK_HTML",
-)
+if not BOOK_HTML:
+    pytest.skip(
+        "browser check of the built book: run by `make browser-check` (and `make test`) "
+        "after the book build, which sets RACING_LIB_BOOK_HTML",
+        allow_module_level=True,
+    )
 
 CHROMIUM_FLAGS = [
     "--headless",
@@ -326,21 +327,29 @@ DOCNAMES = _docnames()
 # --- tests ----------------------------------------------------------------------
 
 
+def check(condition: object, message: str) -> None:
+    """Fail with just the message (no dump of the rendered page)."""
+    if not condition:
+        pytest.fail(message, pytrace=False)
+
+
 @pytest.mark.parametrize("docname", DOCNAMES)
 def test_page_renders(rendered, docname):
     r = rendered[docname]
-    assert r.returncode == 0 and "<html" in r.dom_text[:2000].lower(), (
-        f"{docname}: chromium --dump-dom failed (exit {r.returncode}):\n{r.stderr_tail}"
+    check(
+        r.returncode == 0 and "<html" in r.dom_text[:2000].lower(),
+        f"{docname}: chromium --dump-dom failed (exit {r.returncode}):\n{r.stderr_tail}",
     )
-    assert not r.console_errors, f"{docname}: uncaught script errors: {r.console_errors}"
+    check(not r.console_errors, f"{docname}: uncaught script errors: {r.console_errors}")
 
 
 @pytest.mark.parametrize("docname", DOCNAMES)
 def test_nothing_from_the_network(rendered, docname):
     r = rendered[docname]
-    assert not r.network_requests, (
+    check(
+        not r.network_requests,
         f"{docname}: the page asked the network for {r.network_requests} "
-        "(the book must work offline)"
+        "(the book must work offline)",
     )
 
 
@@ -348,18 +357,20 @@ def test_nothing_from_the_network(rendered, docname):
 def test_math_is_typeset(rendered, docname):
     r = rendered[docname]
     if r.page.chapter or docname == "intro":
-        assert r.source.math_elements > 0, f"{docname}: the page has no math at all"
+        check(r.source.math_elements > 0, f"{docname}: the page has no math at all")
     if r.source.math_elements == 0:
         return
-    assert r.dom.mjx_containers > 0, (
+    check(
+        r.dom.mjx_containers > 0,
         f"{docname}: {r.source.math_elements} math elements, but MathJax typeset none "
-        "(no mjx-container in the DOM: is vendor/mathjax there and mathjax_path right?)"
+        "(no mjx-container in the DOM: is vendor/mathjax there and mathjax_path right?)",
     )
-    assert r.dom.mjx_containers >= r.source.math_elements, (
+    check(
+        r.dom.mjx_containers >= r.source.math_elements,
         f"{docname}: MathJax typeset {r.dom.mjx_containers} of "
-        f"{r.source.math_elements} math elements"
+        f"{r.source.math_elements} math elements",
     )
-    assert not r.dom.mjx_errors, f"{docname}: MathJax reports TeX errors: {r.dom.mjx_errors}"
+    check(not r.dom.mjx_errors, f"{docname}: MathJax reports TeX errors: {r.dom.mjx_errors}")
 
 
 def _image_problem(page: Page, src: str) -> str | None:
@@ -385,9 +396,9 @@ def _image_problem(page: Page, src: str) -> str | None:
 def test_figures_are_there(rendered, docname):
     r = rendered[docname]
     problems = [p for src in r.dom.images if (p := _image_problem(r.page, src))]
-    assert not problems, f"{docname}: " + "; ".join(problems)
+    check(not problems, f"{docname}: " + "; ".join(problems))
     if r.page.chapter:
-        assert r.dom.images or r.dom.output_svgs, f"{docname}: the chapter shows no figure"
+        check(r.dom.images or r.dom.output_svgs, f"{docname}: the chapter shows no figure")
 
 
 def _widget_docnames() -> list[str]:
@@ -416,15 +427,18 @@ def test_widgets_are_rendered(rendered, docname):
     views = r.source.widget_views
     if views == 0:
         pytest.skip(f"{docname}: the notebook saves widget state but displays no widget")
-    assert r.dom.widget_elements > 0, (
+    check(
+        r.dom.widget_elements > 0,
         f"{docname}: {views} widget view(s) saved, but no rendered widget in the DOM "
-        "(no .jupyter-widgets element: did require.js and html-manager/embed-amd.js load?)"
+        "(no .jupyter-widgets element: did require.js and html-manager/embed-amd.js load?)",
     )
-    assert r.dom.filled_subareas >= views, (
-        f"{docname}: the widget manager rendered {r.dom.filled_subareas} of {views} views"
+    check(
+        r.dom.filled_subareas >= views,
+        f"{docname}: the widget manager rendered {r.dom.filled_subareas} of {views} views",
     )
-    assert not r.dom.raw_tex_labels, (
-        f"{docname}: math in widget labels was not typeset: {r.dom.raw_tex_labels}"
+    check(
+        not r.dom.raw_tex_labels,
+        f"{docname}: math in widget labels was not typeset: {r.dom.raw_tex_labels}",
     )
 
 
@@ -432,7 +446,7 @@ def test_every_page_with_widgets_is_checked(rendered):
     unchecked = [
         d for d, r in rendered.items() if r.source.widget_views and d not in WIDGET_DOCNAMES
     ]
-    assert not unchecked, f"pages with widget views not covered by the widget test: {unchecked}"
+    check(not unchecked, f"pages with widget views not covered by the widget test: {unchecked}")
 
 
 def test_built_site_names_no_cdn(site):
@@ -442,7 +456,7 @@ def test_built_site_names_no_cdn(site):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     problems = module.find_problems(site)
-    assert not problems, "\n".join(f"{name}: {p}" for name, ps in problems.items() for p in ps)
+    check(not problems, "\n".join(f"{name}: {p}" for name, ps in problems.items() for p in ps))
 
 
 def test_mathjax_path_resolves_from_sub_folders(site, pages):
@@ -453,8 +467,8 @@ def test_mathjax_path_resolves_from_sub_folders(site, pages):
             continue
         for src in re.findall(r'<script[^>]+src="([^"]*mathjax[^"]*)"', page.html.read_text()):
             target = (page.html.parent / urlsplit(src).path).resolve()
-            assert target.is_file(), f"{page.docname}: MathJax script {src} -> {target} missing"
-            assert target.is_relative_to(site), f"{page.docname}: {src} points outside the site"
+            check(target.is_file(), f"{page.docname}: MathJax script {src} -> {target} missing")
+            check(target.is_relative_to(site), f"{page.docname}: {src} points outside the site")
             checked += 1
     if not checked:
         pytest.skip("no page in a sub-folder loads MathJax")
