@@ -37,7 +37,7 @@ STRICT_BOOK_FLAGS ?= --all -W -n --keep-going
 # file does not exist (yet) left out; by default a missing chapter is an error.
 ALLOW_MISSING_CHAPTERS ?=
 PARTIAL_TOC := $(BOOK)/_build/_toc.partial.yml
-TOC_ARGS = $(if $(ALLOW_MISSING_CHAPTERS),--toc $(PARTIAL_TOC),)
+TOC_ARGS = $(if $(ALLOW_MISSING_CHAPTERS),--toc $(abspath $(PARTIAL_TOC)),)
 
 # pytest: each run writes a JUnit report; `make test` sums them up at the end.
 REPORTS ?= build/test-reports
