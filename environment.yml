@@ -26,6 +26,7 @@ dependencies:
   # test
   - pytest>=7.0
   - nbval>=0.10
+  - pyyaml>=6.0
   # dev
   - ruff>=0.5
   - pip:

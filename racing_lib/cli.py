@@ -1,0 +1,130 @@
+"""The ``racing-lib`` command.
+
+Every subcommand takes ``--json`` to print one JSON object on stdout. Bad input (a track
+file with a broken row, an unknown name, a non-physical parameter) exits with status 2 and
+one line on stderr that names the problem; never a traceback. Progress goes to stderr.
+
+Subcommands whose part of the library is not built yet say so and exit with status 2:
+they never print made-up numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+# Subcommands of DESIGN.md that later issues implement: name -> what is missing.
+NOT_YET = {
+    "raceline": "the time-optimal raceline (issue 3)",
+    "lap": "the local NMPC and closed-loop laps (issue 4)",
+    "race": "overtaking and the multi-car race (issue 5)",
+    "bench": "the real-time solver benchmark (issue 6)",
+}
+
+
+class CliError(Exception):
+    """A problem with the user's input: printed as one line, exit status 2."""
+
+
+def _emit(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, sort_keys=True))
+        return
+    width = max(len(k) for k in result)
+    for key, value in result.items():
+        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:<{width}}  {text}")
+
+
+def _load_track(spec: str) -> Any:
+    from racing_lib.track import load
+
+    return load(spec)  # TrackError is a ValueError: reported by main()
+
+
+def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
+    """Length, minimum radius and width range of a track."""
+    track = _load_track(args.track)
+    w_min, w_max = track.width_range
+    return {
+        "track": track.name,
+        "length_m": round(float(track.length), 3),
+        "min_radius_m": round(float(track.min_radius), 3),
+        "width_min_m": round(float(w_min), 3),
+        "width_max_m": round(float(w_max), 3),
+        "points": int(len(track.x)),
+    }
+
+
+def _not_yet(name: str) -> Callable[[argparse.Namespace], dict[str, Any]]:
+    def command(_args: argparse.Namespace) -> dict[str, Any]:
+        raise CliError(f"'racing-lib {name}' is not available yet: it needs {NOT_YET[name]}")
+
+    return command
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="racing-lib",
+        description="Local NMPC on a global optimised path for autonomous racing.",
+    )
+    parser.add_argument("--verbose", "-v", action="store_true", help="log progress to stderr")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, help_text: str, func: Callable[[argparse.Namespace], dict[str, Any]]
+            ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        p.set_defaults(func=func)
+        return p
+
+    p = add("track", "describe a track: length, minimum radius, width range", cmd_track)
+    p.add_argument("--track", required=True, metavar="NAME|FILE",
+                   help="built-in name (ims, road) or a racetrack-database CSV file")
+
+    p = add("raceline", "compute the time-optimal raceline", _not_yet("raceline"))
+    p.add_argument("--track", required=True, metavar="NAME|FILE")
+    p.add_argument("--method", choices=("mintime", "mincurv"), default="mintime")
+    p.add_argument("--out", metavar="FILE.csv")
+
+    p = add("lap", "drive closed-loop laps with the NMPC", _not_yet("lap"))
+    p.add_argument("--track", required=True, metavar="NAME|FILE")
+    p.add_argument("--cost", choices=("paper", "contouring"), default="paper")
+    p.add_argument("--laps", type=int, default=1)
+
+    p = add("race", "race against opponents", _not_yet("race"))
+    p.add_argument("--track", required=True, metavar="NAME|FILE")
+    p.add_argument("--laps", type=int, required=True)
+    p.add_argument("--opponents", type=int, required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-drafting-cost", action="store_true")
+    p.add_argument("--animate", metavar="race.html")
+
+    add("bench", "print solve-time figures", _not_yet("bench"))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``racing-lib``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)  # argparse itself exits 2 with a usage line
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        result = args.func(args)
+    except (CliError, ValueError, OSError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"racing-lib {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    _emit(result, args.json)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""The racing-lib command: JSON output, exit status 2 with one line for bad input."""
+
+import json
+
+import pytest
+
+from racing_lib.cli import NOT_YET, main
+
+
+def run(capsys, *args):
+    status = main(list(args))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_track_json_reports_length_radius_and_widths(capsys):
+    status, out, err = run(capsys, "track", "--track", "ims", "--json")
+    assert status == 0 and err == ""
+    result = json.loads(out)
+    assert result["length_m"] == pytest.approx(4023.36, rel=5e-3)
+    assert 240 < result["min_radius_m"] < 260
+    assert result["width_min_m"] == pytest.approx(15.24, abs=0.01)
+    assert result["width_max_m"] == pytest.approx(18.288, abs=0.01)
+
+
+def test_a_bad_track_file_exits_2_with_one_line_naming_the_row(capsys, tmp_path):
+    bad = tmp_path / "bad.csv"
+    rows = [f"{100 * i},{0},{5},{5}" for i in range(10)]
+    rows[3] = "300,nan,5,5"
+    bad.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "\n".join(rows) + "\n")
+    status, out, err = run(capsys, "track", "--track", str(bad), "--json")
+    assert status == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert "line 5" in err and "y_m" in err and "Traceback" not in err
+
+
+def test_an_unknown_track_name_exits_2(capsys):
+    status, _, err = run(capsys, "track", "--track", "nowhere")
+    assert status == 2 and "nowhere" in err
+
+
+@pytest.mark.parametrize("command", sorted(NOT_YET))
+def test_commands_of_later_issues_say_so_and_exit_2(capsys, command):
+    extra = {"raceline": ["--track", "ims"], "lap": ["--track", "ims"],
+             "race": ["--track", "ims", "--laps", "1", "--opponents", "1"], "bench": []}
+    status, out, err = run(capsys, command, *extra[command], "--json")
+    assert status == 2 and out == "" and "not available yet" in err
