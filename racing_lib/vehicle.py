@@ -252,30 +252,82 @@ def acceleration_time(car: VehicleParams, v_from: float, v_to: float, dt: float 
         x, t = x_next, t + dt
 
 
+@lru_cache(maxsize=8)
+def _steady_solver(car: VehicleParams) -> tuple[ca.Function, ca.Function]:
+    """Residual and Newton solver of the steady turn, unknowns (delta, D, beta)."""
+    z, p = ca.SX.sym("z", 3), ca.SX.sym("p", 2)  # (delta, D, body slip beta), (speed, R)
+    vx, vy = p[0] * ca.cos(z[2]), p[0] * ca.sin(z[2])
+    residual = ca.Function("g", [z, p], [ca.vertcat(*velocity_derivatives(
+        vx, vy, p[0] / p[1], z[0], z[1], car))])
+    solver = ca.rootfinder("steady", "newton", residual,
+                           {"abstol": 1e-9, "max_iter": 100, "error_on_fail": False})
+    return residual, solver
+
+
 def steady_cornering(car: VehicleParams, speed: float, radius: float,
-                     guess: tuple[float, float, float] = (0.01, 0.3, 0.0)) -> dict[str, float]:
+                     guess: tuple[float, float, float] | None = None,
+                     drive_limit: bool = True) -> dict[str, float]:
     """Steady turn of constant radius at constant speed (a skidpad test of Eq. 1).
 
     Solves v_x' = v_y' = r' = 0 with r = speed / radius for (delta, D, v_y), speed being
     |v|. Returns the inputs, slip angles and forces, and raises ValueError when no steady
-    state exists (the tyres cannot give the lateral force, or the drive the thrust).
+    state exists (the tyres cannot give the lateral force, or, with ``drive_limit``, the
+    drive cannot give the thrust within |D| <= 1). ``guess`` is (delta, D, v_y) to start
+    Newton from; by default the kinematic steering L / R.
     """
     if speed <= 0 or radius <= 0:
         raise ValueError(f"speed and radius must be positive, got {speed} and {radius}")
-    z = ca.SX.sym("z", 3)  # delta, D, v_y
-    delta, D, vy = z[0], z[1], z[2]
-    vx = ca.sqrt(speed**2 - vy**2)
+    residual, solver = _steady_solver(car)
+    if guess is None:
+        guess = (min(car.wheelbase / radius, car.delta_max), 0.1, 0.0)
+    start = [guess[0], guess[1], float(np.arcsin(np.clip(guess[2] / speed, -0.5, 0.5)))]
+    sol = np.asarray(solver(ca.DM(start), ca.DM([speed, radius]))).ravel()
     r = speed / radius
-    residual = ca.vertcat(*velocity_derivatives(vx, vy, r, delta, D, car))
-    solver = ca.rootfinder("steady", "newton", ca.Function("g", [z], [residual]),
-                           {"abstol": 1e-9, "max_iter": 100, "error_on_fail": False})
-    sol = np.asarray(solver(ca.DM(guess))).ravel()
-    res = np.abs(np.asarray(ca.Function("g", [z], [residual])(sol)).ravel())
-    if not np.all(np.isfinite(sol)) or res.max() > 1e-5 or abs(sol[1]) > 1 \
-            or abs(sol[0]) > car.delta_max:
+    res = np.abs(np.asarray(residual(sol, [speed, radius])).ravel())
+    if not np.all(np.isfinite(sol)) or res.max() > 1e-5 or (drive_limit and abs(sol[1]) > 1) \
+            or abs(sol[0]) > car.delta_max or abs(sol[2]) > 0.5:
         raise ValueError(f"no steady turn of radius {radius} m at {speed} m/s")
-    x = [0.0, 0.0, 0.0, float(np.sqrt(speed**2 - sol[2] ** 2)), float(sol[2]), r]
-    out = dict(delta=float(sol[0]), D=float(sol[1]), vy=float(sol[2]), vx=x[3], r=r,
+    x = [0.0, 0.0, 0.0, speed * float(np.cos(sol[2])), speed * float(np.sin(sol[2])), r]
+    out = dict(delta=float(sol[0]), D=float(sol[1]), vy=x[4], vx=x[3], r=r,
                lateral_acceleration=speed**2 / radius)
     out.update(model(car).forces(x, [sol[0], sol[1]]))
     return out
+
+
+def lateral_limit(car: VehicleParams, speed: float, radius_guess: float = 100.0) -> float:
+    """Largest steady lateral acceleration the tyres give at ``speed`` [m/s^2].
+
+    The smallest radius with a steady turn (:func:`steady_cornering`, drive unlimited so
+    that only grip counts), found by bisection on the radius: the model's own limit.
+    """
+    lo = hi = max(radius_guess, speed**2 / (5 * car.g))
+    try:  # find a radius that works, then one that does not
+        steady_cornering(car, speed, hi, drive_limit=False)
+    except ValueError:
+        while True:
+            hi *= 1.5
+            if hi > 1e5:
+                raise ValueError(f"no steady turn at {speed} m/s") from None
+            try:
+                steady_cornering(car, speed, hi, drive_limit=False)
+                break
+            except ValueError:
+                lo = hi
+    else:
+        while lo > 1.0:
+            lo /= 1.5
+            try:
+                steady_cornering(car, speed, lo, drive_limit=False)
+                hi = lo
+            except ValueError:
+                break
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        try:
+            steady_cornering(car, speed, mid, drive_limit=False)
+            hi = mid
+        except ValueError:
+            lo = mid
+        if hi - lo < 1e-3 * hi:
+            break
+    return speed**2 / hi
