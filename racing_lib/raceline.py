@@ -749,8 +749,9 @@ def projection_accuracy(line: Raceline, track: Track, iterations: tuple[int, ...
     Points are placed every ``spacing`` metres along the line and at ``offsets`` lateral
     positions from the line out to the track edges; each projection starts from the
     nearest sample of the line or, with ``guess_error``, from the exact answer shifted by
-    that many metres along the line (as a warm start from a predicted position). Returns, per r, the largest and the median error in arc
-    length [m] and the largest error in the distance D_k of Eq. 6 [m].
+    that many metres along the line (as a warm start from a predicted position).
+    Returns, per r, the largest and the median error in arc length [m] and the largest
+    error in the distance D_k of Eq. 6 [m].
     """
     s_star = np.arange(0.0, line.length, spacing)
     c, t = line.position(s_star), line.tangent(s_star)
