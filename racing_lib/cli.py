@@ -21,11 +21,14 @@ EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 # Subcommands of DESIGN.md that later issues implement: name -> what is missing.
 NOT_YET = {
-    "raceline": "the time-optimal raceline (issue 3)",
     "lap": "the local NMPC and closed-loop laps (issue 4)",
     "race": "overtaking and the multi-car race (issue 5)",
     "bench": "the real-time solver benchmark (issue 6)",
 }
+
+
+# Subcommands that report their progress on stderr by default.
+PROGRESS = {"raceline", "lap", "race", "bench"}
 
 
 class CliError(Exception):
@@ -62,6 +65,30 @@ def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def cmd_raceline(args: argparse.Namespace) -> dict[str, Any]:
+    """Compute (or read from the cache) the raceline; progress goes to stderr."""
+    from racing_lib.raceline import optimise
+
+    track = _load_track(args.track)
+    line = optimise(track, method=args.method, cache=not args.no_cache, progress=True)
+    if args.out:
+        line.to_csv(args.out)
+    result = {
+        "track": track.name,
+        "method": line.method,
+        "lap_time_s": round(line.lap_time, 4),
+        "centreline_lap_time_s": round(line.centreline_lap_time, 4),
+        "compute_s": round(line.compute_s, 3),
+        "length_m": round(line.length, 3),
+        "v_max_mps": round(float(line.speed.max()), 4),
+        "v_min_mps": round(float(line.speed.min()), 4),
+        "points": len(line),
+    }
+    if args.out:
+        result["out"] = args.out
+    return result
+
+
 def _not_yet(name: str) -> Callable[[argparse.Namespace], dict[str, Any]]:
     def command(_args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"'racing-lib {name}' is not available yet: it needs {NOT_YET[name]}")
@@ -88,10 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track", required=True, metavar="NAME|FILE",
                    help="built-in name (ims, road) or a racetrack-database CSV file")
 
-    p = add("raceline", "compute the time-optimal raceline", _not_yet("raceline"))
+    p = add("raceline", "compute the time-optimal raceline", cmd_raceline)
     p.add_argument("--track", required=True, metavar="NAME|FILE")
     p.add_argument("--method", choices=("mintime", "mincurv"), default="mintime")
-    p.add_argument("--out", metavar="FILE.csv")
+    p.add_argument("--out", metavar="FILE.csv", help="write the raceline as CSV")
+    p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
 
     p = add("lap", "drive closed-loop laps with the NMPC", _not_yet("lap"))
     p.add_argument("--track", required=True, metavar="NAME|FILE")
@@ -114,14 +142,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``racing-lib``; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse itself exits 2 with a usage line
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    # Progress and warnings of the library go to stderr; stdout keeps the result alone.
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("racing-lib: %(message)s"))
+    library_log = logging.getLogger("racing_lib")
+    library_log.addHandler(handler)
+    library_log.setLevel(logging.INFO if args.verbose or args.command in PROGRESS
+                         else logging.WARNING)
     try:
         result = args.func(args)
-    except (CliError, ValueError, OSError) as exc:
+    except (CliError, ValueError, OSError, RuntimeError) as exc:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"racing-lib {args.command}: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        library_log.removeHandler(handler)
     _emit(result, args.json)
     return EXIT_OK
 

@@ -41,7 +41,21 @@ def test_an_unknown_track_name_exits_2(capsys):
 
 @pytest.mark.parametrize("command", sorted(NOT_YET))
 def test_commands_of_later_issues_say_so_and_exit_2(capsys, command):
-    extra = {"raceline": ["--track", "ims"], "lap": ["--track", "ims"],
+    extra = {"lap": ["--track", "ims"],
              "race": ["--track", "ims", "--laps", "1", "--opponents", "1"], "bench": []}
     status, out, err = run(capsys, command, *extra[command], "--json")
     assert status == 2 and out == "" and "not available yet" in err
+
+
+def test_raceline_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    out_csv = tmp_path / "line.csv"
+    status, out, err = run(capsys, "raceline", "--track", "ims", "--method", "mincurv",
+                           "--out", str(out_csv), "--json")
+    assert status == 0, err
+    result = json.loads(out)
+    for key in ("lap_time_s", "centreline_lap_time_s", "compute_s", "length_m", "v_max_mps",
+                "v_min_mps"):
+        assert key in result
+    assert result["lap_time_s"] < result["centreline_lap_time_s"]
+    assert out_csv.is_file() and "minimum-curvature" in err  # progress on stderr
