@@ -9,7 +9,7 @@ where (dx, dy) is where the follower is in the leader's frame. The paper writes
 ``k_y dy``; we use |dy| so that the tow is the same on both sides. Outside the area of
 application (the follower is not behind the leader, dx < 0) alpha_cd is 1. In the area
 beta_cd rises with the gap and the offset until it is 1 (no tow): with the paper's
-coefficients at 65 m straight behind, or 2.4 m to the side right behind.
+coefficients at 65 m straight behind, or 2.36 m to the side right behind.
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ def drag_factor(dx: Any, dy: Any, v: Any, p: DraftingParams) -> Any:
 
     Args:
         dx: gap behind the car ahead, along its heading [m]; dx >= 0 is behind it.
+            Callers measure it from the leader's rear to the follower's nose (centre
+            distance less one car length), so dx = 0 is bumper to bumper.
         dy: lateral offset from the car ahead's axis [m].
         v: the follower's speed [m/s].
         p: drafting coefficients.

@@ -80,14 +80,17 @@ class TireParams:
         _require(self, "pky2", self.pky2 > 0, "positive")
         _require(self, "eps", self.eps > 0, "positive")
         # The Magic Formula needs E_y <= 1, or the force turns back and changes sign.
-        for side in (1.0, -1.0):
-            e_nominal = self.pey1 * (1.0 - self.pey4 * side)
-            if e_nominal > 1.0:
-                raise ValueError(
-                    f"TireParams.pey1/pey4 give a curvature factor E_y = {e_nominal:.3g} > 1 "
-                    f"at the nominal load for {'positive' if side > 0 else 'negative'} slip; "
-                    "the Magic Formula then reverses the force (non-physical)"
-                )
+        # Checked over the loads a tyre meets: 0 to 3 F_z0 (df_z from -1 to 2).
+        for dfz in (-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0):
+            base = self.pey1 + self.pey2 * dfz + self.pey3 * dfz**2
+            for side in (1.0, -1.0):
+                e_y = base * (1.0 - self.pey4 * side)
+                if e_y > 1.0:
+                    raise ValueError(
+                        f"TireParams.pey1..pey4 give a curvature factor E_y = {e_y:.3g} > 1 "
+                        f"at F_z = {(1 + dfz) * self.fz0:.0f} N for "
+                        f"{'positive' if side > 0 else 'negative'} slip; the Magic Formula "
+                        "then reverses the force (non-physical)")
 
     @classmethod
     def from_mf62(cls, *, FNOMIN: float, PCY1: float, PDY1: float, PDY2: float,
