@@ -11,6 +11,9 @@ parts:
       - file: notebooks/01_vehicle_model
       - file: notebooks/02_pacejka_load_sensitivity
       - file: notebooks/03_drafting
+  - caption: Planning
+    chapters:
+      - file: notebooks/04_raceline
   - caption: Notes
     chapters:
       - file: errata

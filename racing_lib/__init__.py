@@ -8,7 +8,7 @@ Modules, one idea each, following the paper's sections:
 - :mod:`racing_lib.drafting`   drafting drag factor alpha_cd (Sec. III-C)
 - :mod:`racing_lib.vehicle`    dynamic bicycle model with lift and drag (Eq. 1), RK4
 - :mod:`racing_lib.track`      tracks: centreline, widths, boundaries, loaders
-- :mod:`racing_lib.raceline`   the time-optimal global raceline (Eq. 5), projection P (Eq. 4)
+- :mod:`racing_lib.raceline`   the time-optimal global raceline (Eq. 4), projection P (Eq. 5)
 - :mod:`racing_lib.plotting`   one look for every figure
 - :mod:`racing_lib.cli`        the ``racing-lib`` command
 """

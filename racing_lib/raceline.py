@@ -1,4 +1,4 @@
-"""The time-optimal global raceline (paper Sec. IV-A, Eq. 5) and the projection P (Eq. 4).
+"""The time-optimal global raceline (paper Sec. IV-A, Eq. 4) and the projection P (Eq. 5).
 
 The paper computes its raceline with an external package and hands the NMPC an N x 4 array
 (X, Y, V_x, V_y). We compute it with the same vehicle model as the NMPC (Eq. 1 and 2,
@@ -19,13 +19,16 @@ periodic, with track limits less a margin for the car's half width, steering and
 bounds, a steering-rate limit and slip angles below the tyre's peak. IPOPT solves it
 through CasADi.
 
-Three uses of the one problem:
+The methods:
 
-- ``method="mintime"``: n free between the track limits, warm-started from mincurv;
-- ``method="mincurv"``: the lateral offsets of least curvature (a bounded linear least
-  squares on second differences), then the same problem with n held to that path, which
-  gives the minimum-time speed profile of the model on it;
-- the centreline baseline: n held to 0, reported as ``centreline_lap_time``.
+- ``method="mintime"``: n free between the track limits, warm-started from the
+  minimum-curvature path; its baseline ``centreline_lap_time`` is the same problem with
+  n held within ``tube`` of 0 (the model's minimum lap time on the centreline);
+- ``method="mincurv"``: the classic two-step line. The lateral offsets of least
+  curvature (a convex QP on second differences), then a quasi-steady speed profile from
+  the model's steady limits (:func:`quasi_steady_speed`); its ``centreline_lap_time`` is
+  the same quasi-steady profile on the centreline, like for like. Quasi-steady profiles
+  may hold a corner speed that the full model would need D > 1 for: they are estimates.
 """
 
 from __future__ import annotations
@@ -200,9 +203,9 @@ class Raceline:
         return (d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) / np.hypot(
             d1[..., 0], d1[..., 1]) ** 3
 
-    # ---- projection P of Eq. 4 ----------------------------------------------------
+    # ---- projection P of Eq. 5 ----------------------------------------------------
     def project(self, x: Any, y: Any, iterations: int = 3, s_guess: Any = None) -> Any:
-        """Arc length alpha of the projection of (x, y) on the line, Eq. 4, approximately.
+        """Arc length alpha of the projection of (x, y) on the line, Eq. 5, approximately.
 
         Starts from ``s_guess`` (in the NMPC: the car's previous projection advanced
         along the line) or, without one, from the nearest sample of the line, and refines
@@ -804,7 +807,7 @@ def optimise(track: Track, car: VehicleParams | None = None, method: str = "mint
         track: the circuit.
         car: vehicle parameters (default: the AV-21).
         method: "mintime" (minimum lap time with the full model) or "mincurv"
-            (minimum curvature path with the model's minimum-time speed profile).
+            (minimum-curvature path with a quasi-steady speed profile).
         options: problem settings.
         cache: read and write the on-disk cache (keyed by track, car, method, options).
         progress: log the stages at INFO level.

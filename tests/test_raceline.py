@@ -1,4 +1,4 @@
-"""The global raceline (Eq. 5) and the projection P (Eq. 4), on a small oval."""
+"""The global raceline (Eq. 4) and the projection P (Eq. 5), on a small oval."""
 
 import casadi as ca
 import numpy as np

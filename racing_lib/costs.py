@@ -1,0 +1,135 @@
+"""The NMPC cost terms of paper Sec. IV-B (Eqs. 6 to 9) and the contouring baseline.
+
+Every function takes floats, numpy arrays or CasADi values (one spelling, via
+:mod:`racing_lib._ops`), so the NMPC builds its objective from them and the book draws
+them as fields.
+
+Sign conventions we chose (see the book's errata):
+
+- C_pt (Eq. 6) is a progress *reward*: the NMPC minimises ``-k_pt C_pt``.
+- In Eqs. 7 and 8 the sigmoid hands over from drafting to avoidance. We measure dx in
+  the opponent's frame, positive ahead of it (its nose is at +l/2), and write the
+  avoidance weight as sigma(S_do (dx - K_do)) with S_do > 0 and K_do < 0, the handover
+  point behind the opponent: close behind, alongside or ahead the avoidance term acts;
+  far behind, the drafting term. The paper's sigma(S_do (K_do - dx)) is the same curve
+  with the sign of S_do flipped.
+- C_st (Eq. 9) penalises |alpha| beyond alpha_safe, for both signs of slip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from racing_lib._ops import ops_for
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights and shape constants of the NMPC objective (paper Eq. 10).
+
+    Attributes:
+        k_pt: progress reward weight [s/m per stage].
+        k_ot: opponent avoidance weight [s/m].
+        k_dt: drafting attraction weight [1/m].
+        k_st: slip safety weight [1/rad^2].
+        alpha_safe: slip angle beyond which C_st acts [rad].
+        s_do: steepness of the drafting/avoidance handover [1/m].
+        k_do: where the handover happens, in the opponent's frame [m] (negative: behind).
+        q_contour: contouring error weight of the baseline [1/m^2].
+        q_lag: lag error weight of the baseline [1/m^2].
+        q_progress: progress weight of the baseline [s/m].
+    """
+
+    k_pt: float = 1.0
+    k_ot: float = 2.0
+    k_dt: float = 0.3
+    k_st: float = 2000.0
+    alpha_safe: float = 0.07
+    s_do: float = 0.5
+    k_do: float = -12.0
+    q_contour: float = 0.05
+    q_lag: float = 0.05
+    q_progress: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("k_pt", "k_ot", "k_dt", "k_st", "q_contour", "q_lag", "q_progress"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"CostWeights.{name} must be non-negative")
+        if self.s_do <= 0:
+            raise ValueError("CostWeights.s_do must be positive (see the sign convention)")
+        if self.alpha_safe <= 0:
+            raise ValueError("CostWeights.alpha_safe must be positive")
+
+
+def sigmoid(z: Any) -> Any:
+    """sigma(z) = e^z / (1 + e^z), written to stay finite for large |z|."""
+    op = ops_for(z)
+    return 0.5 * (1 + op.tanh(0.5 * z))
+
+
+def progress_reward(speed: Any, heading: Any, line_heading: Any, line_curvature: Any,
+                    distance: Any) -> Any:
+    """C_pt of Eq. 6: speed along the raceline, discounted by the distance from it.
+
+        C_pt = v cos(theta - theta(alpha)) R / (R + |D_k|),  R = 1 / |kappa(alpha)|
+
+    written as ... / (1 + |kappa| |D_k|) so that a straight (kappa = 0) is no special
+    case: on straights the distance costs nothing, in turns it does.
+
+    Args:
+        speed: v_t [m/s]; heading: theta_t [rad]; line_heading: theta(alpha) [rad];
+        line_curvature: kappa(alpha) [1/m]; distance: D_k [m].
+    """
+    op = ops_for(speed, heading, line_heading, line_curvature, distance)
+    return speed * op.cos(heading - line_heading) / (1 + op.abs(line_curvature)
+                                                      * op.abs(distance))
+
+
+def to_frame(x: Any, y: Any, x0: Any, y0: Any, phi0: Any) -> tuple[Any, Any]:
+    """Coordinates of (x, y) in the frame at (x0, y0) with heading phi0 [m]."""
+    op = ops_for(x, y, x0, y0, phi0)
+    dx, dy = x - x0, y - y0
+    c, s = op.cos(phi0), op.sin(phi0)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def opponent_cost(dx: Any, dy: Any, relative_speed: Any, length: float, width: float,
+                  w: CostWeights) -> Any:
+    """One sensor's share of C_ot, Eq. 7.
+
+        v_rel / ((dx / l_x)^2 + (dy / l_y)^2) * sigma(S_do (dx - K_do))
+
+    Args:
+        dx, dy: the sensor point in the opponent's frame [m] (dx ahead, dy left).
+        relative_speed: |v_ego - v_opp| [m/s].
+        length, width: l_x, l_y of the opponent [m].
+    """
+    scaled = (dx / length) ** 2 + (dy / width) ** 2
+    return relative_speed / (scaled + 1e-2) * sigmoid(w.s_do * (dx - w.k_do))
+
+
+def drafting_cost(dx: Any, dy: Any, w: CostWeights) -> Any:
+    """C_dt of Eq. 8 for one opponent: |dy| (1 - sigma(S_do (dx - K_do))) [m].
+
+    (dx, dy) is the ego car in the opponent's frame; the term pulls the ego car into the
+    opponent's wake while it is far behind and fades as it comes close.
+    """
+    op = ops_for(dx, dy)
+    return op.sqrt(dy**2 + 0.01) * (1 - sigmoid(w.s_do * (dx - w.k_do)))
+
+
+def slip_cost(alpha_F: Any, alpha_R: Any, w: CostWeights) -> Any:
+    """C_st of Eq. 9: squared excess of |alpha_F|, |alpha_R| over alpha_safe [rad^2]."""
+    op = ops_for(alpha_F, alpha_R)
+    return (op.fmax(op.abs(alpha_F) - w.alpha_safe, 0) ** 2
+            + op.fmax(op.abs(alpha_R) - w.alpha_safe, 0) ** 2)
+
+
+def contouring_cost(lateral_error: Any, lag_error: Any, progress: Any, w: CostWeights) -> Any:
+    """The baseline of Liniger et al.: q_c e_c^2 + q_l e_l^2 - q_v (progress speed).
+
+    With the projection P itself in place of their virtual progress variable the lag
+    error is close to zero; it is kept so the formulation is theirs.
+    """
+    return w.q_contour * lateral_error**2 + w.q_lag * lag_error**2 - w.q_progress * progress
