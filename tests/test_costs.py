@@ -1,0 +1,79 @@
+"""The NMPC cost terms (Eqs. 6 to 9) on numbers that can be checked by hand."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from racing_lib.costs import (
+    CostWeights,
+    drafting_cost,
+    opponent_cost,
+    progress_reward,
+    sigmoid,
+    slip_cost,
+    to_frame,
+)
+
+W = CostWeights()
+
+
+def test_progress_is_the_speed_along_the_line_when_on_it():
+    assert progress_reward(50.0, 0.3, 0.3, 0.01, 0.0) == pytest.approx(50.0)
+    assert progress_reward(50.0, 0.3 + np.pi / 3, 0.3, 0.0, 0.0) == pytest.approx(25.0)
+
+
+def test_distance_from_the_line_costs_in_turns_but_not_on_straights():
+    # R / (R + |D|) with R = 1 / kappa: 100 m radius, 5 m off -> 100 / 105.
+    assert progress_reward(40.0, 0.0, 0.0, 0.01, 5.0) == pytest.approx(40.0 * 100 / 105)
+    assert progress_reward(40.0, 0.0, 0.0, 0.0, 5.0) == pytest.approx(40.0)
+
+
+def test_sigmoid_is_the_logistic_function_and_stays_finite():
+    z = np.array([-800.0, -1.0, 0.0, 2.0, 800.0])
+    np.testing.assert_allclose(sigmoid(z[1:4]), 1 / (1 + np.exp(-z[1:4])))
+    assert sigmoid(-800.0) == 0.0 and sigmoid(800.0) == 1.0
+
+
+def test_to_frame_rotates_into_the_opponents_axes():
+    dx, dy = to_frame(1.0, 2.0, 1.0, 0.0, np.pi / 2)  # 2 m ahead of a car facing +y
+    assert (dx, dy) == (pytest.approx(2.0), pytest.approx(0.0, abs=1e-12))
+
+
+def test_avoidance_acts_close_and_drafting_far_behind():
+    close, far = -3.0, -40.0  # metres behind the opponent, in its frame
+    assert opponent_cost(close, 0.5, 10.0, 4.9, 1.93, W) > 50 * opponent_cost(
+        far, 0.5, 10.0, 4.9, 1.93, W)
+    assert drafting_cost(far, 1.0, W) > 0.95
+    assert drafting_cost(close, 1.0, W) < 0.05 * drafting_cost(far, 1.0, W)
+    # The handover is at K_do: both weights one half there.
+    assert drafting_cost(W.k_do, 1.0, W) == pytest.approx(0.5 * np.sqrt(1.01), rel=1e-6)
+
+
+def test_avoidance_scales_with_relative_speed_and_the_ellipse():
+    base = opponent_cost(-6.0, 0.0, 5.0, 4.9, 1.93, W)
+    assert opponent_cost(-6.0, 0.0, 10.0, 4.9, 1.93, W) == pytest.approx(2 * base)
+    # The ellipse is scaled by length and width: 3 m to the side is "further" than 3 m
+    # ahead, because the car is narrower than it is long.
+    assert opponent_cost(3.0, 0.0, 5.0, 4.9, 1.93, W) > opponent_cost(0.0, 3.0, 5.0, 4.9,
+                                                                       1.93, W)
+
+
+def test_slip_cost_is_zero_inside_the_safe_angle_and_quadratic_beyond():
+    assert slip_cost(0.05, -0.06, W) == 0.0
+    assert slip_cost(W.alpha_safe + 0.01, -(W.alpha_safe + 0.02), W) == pytest.approx(5e-4)
+
+
+def test_costs_take_casadi_symbols():
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    fn = ca.Function("c", [x, y], [opponent_cost(x, y, 5.0, 4.9, 1.93, W)
+                                   + drafting_cost(x, y, W) + slip_cost(x, y, W)])
+    expected = (opponent_cost(-5.0, 0.7, 5.0, 4.9, 1.93, W) + drafting_cost(-5.0, 0.7, W)
+                + slip_cost(-5.0, 0.7, W))
+    assert float(fn(-5.0, 0.7)) == pytest.approx(float(expected))
+
+
+def test_non_physical_weights_are_refused():
+    with pytest.raises(ValueError, match="s_do"):
+        CostWeights(s_do=-1.0)
+    with pytest.raises(ValueError, match="k_ot"):
+        CostWeights(k_ot=-1.0)
