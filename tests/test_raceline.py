@@ -3,6 +3,7 @@
 import casadi as ca
 import numpy as np
 import pytest
+from shapes import oval
 
 from racing_lib.params import av21
 from racing_lib.raceline import (
@@ -11,25 +12,8 @@ from racing_lib.raceline import (
     optimise,
     projection_accuracy,
 )
-from racing_lib.track import Track
 
 CAR = av21()
-
-
-def oval(width: float = 12.0, straight: float = 150.0, radius: float = 40.0) -> Track:
-    """A stadium: two straights joined by half circles, counter-clockwise."""
-    pts = []
-    for x in np.linspace(0, straight, 16, endpoint=False):
-        pts.append((x, -radius))
-    for a in np.linspace(-np.pi / 2, np.pi / 2, 24, endpoint=False):
-        pts.append((straight + radius * np.cos(a), radius * np.sin(a)))
-    for x in np.linspace(straight, 0, 16, endpoint=False):
-        pts.append((x, radius))
-    for a in np.linspace(np.pi / 2, 3 * np.pi / 2, 24, endpoint=False):
-        pts.append((radius * np.cos(a), radius * np.sin(a)))
-    x, y = np.array(pts).T
-    half = np.full(len(x), width / 2)
-    return Track.from_centreline(x, y, half, half, name="oval", spacing=4.0)
 
 
 @pytest.fixture(scope="module")

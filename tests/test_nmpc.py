@@ -1,0 +1,77 @@
+"""The local NMPC (Eq. 10) on a small oval: it builds, solves and falls back safely.
+
+Closed-loop laps are not tested yet: the planner is work in progress (issue 4).
+"""
+
+import numpy as np
+import pytest
+from shapes import oval
+
+from racing_lib.nmpc import NMPCOptions, Opponent, Planner
+from racing_lib.params import av21
+from racing_lib.raceline import optimise
+from racing_lib.simulation import start_state
+
+CAR = av21()
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    import os
+
+    os.environ["RACING_LIB_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    track = oval()
+    return track, optimise(track, CAR, "mincurv")
+
+
+def test_a_solve_from_the_raceline_converges_and_stays_on_it(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    plan = planner.solve(start_state(line, speed=30.0), 0.0)
+    assert plan.success, plan.status
+    assert plan.states.shape == (26, 6) and plan.inputs.shape == (25, 2)
+    # One second ahead the plan is still close to the raceline and inside the track.
+    end = plan.states[-1]
+    assert abs(line.lateral_error(end[0], end[1], plan.s[-1])) < 1.5
+    assert track.contains(plan.states[:, 0], plan.states[:, 1]).all()
+    assert np.all(np.abs(plan.inputs[:, 0]) <= CAR.delta_max + 1e-9)
+
+
+def test_an_opponent_ahead_pushes_the_plan_aside(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=1))
+    x0 = start_state(line, speed=30.0)
+    ahead = start_state(line, s=18.0, speed=15.0)
+    plan = planner.solve(x0, 0.0, opponents=[Opponent(ahead[0], ahead[1], ahead[2], 15.0)])
+    assert plan.success, plan.status
+    gaps = np.hypot(plan.states[:, 0] - (ahead[0] + 15.0 * np.cos(ahead[2]) *
+                                         0.04 * np.arange(26)),
+                    plan.states[:, 1] - (ahead[1] + 15.0 * np.sin(ahead[2]) *
+                                         0.04 * np.arange(26)))
+    assert gaps.min() > 2.0  # never through the opponent
+
+
+def test_a_failed_solve_is_counted_and_returns_a_usable_plan(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_iter=1))
+    plan = planner.solve(start_state(line, offset=3.0, speed=30.0, heading_error=0.2), 0.0)
+    assert not plan.success and planner.failures == 1
+    assert np.all(np.isfinite(plan.u)) and plan.u.shape == (2,)
+
+
+def test_a_bad_cost_name_is_refused():
+    with pytest.raises(ValueError, match="cost"):
+        NMPCOptions(cost="fastest")
+
+
+def test_two_seconds_of_closed_loop_follow_the_raceline(setup):
+    from racing_lib.simulation import drive_laps
+
+    track, line = setup
+    log = drive_laps(line, track, CAR, laps=1, options=NMPCOptions(max_opponents=0),
+                     x0=start_state(line, speed=30.0), max_time=2.0)
+    assert len(log.solve_s) == 50 and log.track_limit_violations == 0
+    travelled = log.s[-1] - log.s[0]
+    assert travelled == pytest.approx(log.distance, rel=0.05)  # along the line, not across
+    assert 50.0 < travelled < 90.0  # about 30 m/s or faster for 2 s
+    assert log.summary()["solves"] == 50
