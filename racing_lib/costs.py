@@ -23,6 +23,8 @@ from typing import Any
 
 from racing_lib._ops import ops_for
 
+SMOOTH_DISTANCE = 0.05  # m, smoothing of |D_k| in C_pt
+
 
 @dataclass(frozen=True)
 class CostWeights:
@@ -82,8 +84,11 @@ def progress_reward(speed: Any, heading: Any, line_heading: Any, line_curvature:
         line_curvature: kappa(alpha) [1/m]; distance: D_k [m].
     """
     op = ops_for(speed, heading, line_heading, line_curvature, distance)
-    return speed * op.cos(heading - line_heading) / (1 + op.abs(line_curvature)
-                                                      * op.abs(distance))
+    # |D_k| smoothed over 5 cm: the car sits on the line, where |.| has its kink, and an
+    # interior-point solver needs second derivatives there.
+    smooth_distance = op.sqrt(distance**2 + SMOOTH_DISTANCE**2)
+    smooth_curvature = op.sqrt(line_curvature**2 + 1e-8)  # |kappa| to within 1e-4 1/m
+    return speed * op.cos(heading - line_heading) / (1 + smooth_curvature * smooth_distance)
 
 
 def to_frame(x: Any, y: Any, x0: Any, y0: Any, phi0: Any) -> tuple[Any, Any]:

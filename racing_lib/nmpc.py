@@ -65,6 +65,7 @@ class NMPCOptions:
         slack_weight: linear and quadratic weight of track-limit slack.
         max_iter: IPOPT iteration limit per solve.
         tol: IPOPT tolerance.
+        ipopt: further IPOPT options, overriding the defaults.
     """
 
     horizon: int = 25
@@ -79,6 +80,7 @@ class NMPCOptions:
     slack_weight: float = 1e3
     max_iter: int = 80
     tol: float = 1e-4
+    ipopt: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.cost not in COSTS:
@@ -248,7 +250,7 @@ class Planner:
                  "acceptable_tol": 1e-2, "acceptable_iter": 3, "mu_strategy": "adaptive",
                  "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
                  "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3,
-                 "linear_solver": "mumps"}
+                 "linear_solver": "mumps", **opt.ipopt}
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("nmpc", "ipopt", nlp, {"print_time": False, "ipopt": ipopt})
         self.build_s = time.perf_counter() - t0
@@ -373,7 +375,9 @@ class Planner:
         if not success or not np.all(np.isfinite(z)):
             self.failures += 1
             fallback = self._shifted(self._z_prev, state) if self._z_prev is not None else z0
-            self._z_prev, self._lam_prev = None, None
+            # Keep shifting the last good plan as the warm start; drop its multipliers.
+            self._z_prev = fallback if self._z_prev is not None else None
+            self._lam_prev = None
             return self._plan(fallback, p, False, status, elapsed, stats, float("nan"))
         self._z_prev = z
         self._lam_prev = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())

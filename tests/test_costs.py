@@ -18,14 +18,17 @@ W = CostWeights()
 
 
 def test_progress_is_the_speed_along_the_line_when_on_it():
-    assert progress_reward(50.0, 0.3, 0.3, 0.01, 0.0) == pytest.approx(50.0)
-    assert progress_reward(50.0, 0.3 + np.pi / 3, 0.3, 0.0, 0.0) == pytest.approx(25.0)
+    # Up to the smoothing of |D_k| (5 cm) and |kappa| (1e-4 1/m) for the solver.
+    assert progress_reward(50.0, 0.3, 0.3, 0.01, 0.0) == pytest.approx(50.0, rel=1e-3)
+    assert progress_reward(50.0, 0.3 + np.pi / 3, 0.3, 0.0, 0.0) == pytest.approx(25.0,
+                                                                                  rel=1e-3)
 
 
 def test_distance_from_the_line_costs_in_turns_but_not_on_straights():
     # R / (R + |D|) with R = 1 / kappa: 100 m radius, 5 m off -> 100 / 105.
-    assert progress_reward(40.0, 0.0, 0.0, 0.01, 5.0) == pytest.approx(40.0 * 100 / 105)
-    assert progress_reward(40.0, 0.0, 0.0, 0.0, 5.0) == pytest.approx(40.0)
+    assert progress_reward(40.0, 0.0, 0.0, 0.01, 5.0) == pytest.approx(40.0 * 100 / 105,
+                                                                       rel=1e-4)
+    assert progress_reward(40.0, 0.0, 0.0, 0.0, 5.0) == pytest.approx(40.0, rel=1e-3)
 
 
 def test_sigmoid_is_the_logistic_function_and_stays_finite():
