@@ -34,6 +34,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+import book_toc
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -177,26 +178,11 @@ class Rendered:
 def _toc_docnames(book: Path) -> list[str]:
     import yaml
 
-    toc = yaml.safe_load((book / "_toc.yml").read_text(encoding="utf-8"))
-    names: list[str] = []
-
-    def walk(node):
-        if isinstance(node, dict):
-            for key in ("root", "file"):
-                if isinstance(node.get(key), str):
-                    names.append(node[key])
-            for value in node.values():
-                walk(value)
-        elif isinstance(node, list):
-            for item in node:
-                walk(item)
-
-    walk(toc)
-    return names
+    return book_toc.entries(yaml.safe_load((book / "_toc.yml").read_text(encoding="utf-8")))
 
 
 def _source_exists(book: Path, docname: str) -> bool:
-    return any((book / f"{docname}{suffix}").is_file() for suffix in (".md", ".ipynb", ".rst"))
+    return book_toc.source_of(book, docname) is not None
 
 
 @pytest.fixture(scope="session")

@@ -13,6 +13,7 @@ import json
 import re
 from pathlib import Path
 
+import book_toc
 import pytest
 import yaml
 
@@ -113,27 +114,11 @@ def test_console_script_target_exists(pyproject):
 
 
 def toc_entries() -> list[str]:
-    toc = yaml.safe_load((BOOK / "_toc.yml").read_text(encoding="utf-8"))
-    found: list[str] = []
-
-    def walk(node):
-        if isinstance(node, dict):
-            found.extend(node[k] for k in ("root", "file") if isinstance(node.get(k), str))
-            for value in node.values():
-                walk(value)
-        elif isinstance(node, list):
-            for item in node:
-                walk(item)
-
-    walk(toc)
-    return found
+    return book_toc.entries(yaml.safe_load((BOOK / "_toc.yml").read_text(encoding="utf-8")))
 
 
 def source_of(docname: str) -> Path | None:
-    for suffix in (".md", ".ipynb", ".rst"):
-        if (BOOK / f"{docname}{suffix}").is_file():
-            return BOOK / f"{docname}{suffix}"
-    return None
+    return book_toc.source_of(BOOK, docname)
 
 
 def test_toc_lists_intro_chapters_and_errata():

@@ -1,0 +1,6 @@
+"""Make the book's helper scripts (scripts/) importable by the tests."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
