@@ -24,10 +24,20 @@ When IPOPT fails or misses its iteration limit the planner returns the shifted p
 plan, marks the result, and counts it (:attr:`Planner.failures`); the caller never sees
 an exception from the solver.
 
-Status (work in progress, issue 4): the planner builds and closes the loop, but it is
-not yet tuned: on the road course it needs 20 to 130 ms a solve (the goal is 15 ms) and
-fails some solves in the braking zones, where the minimum-time raceline weaves (see
-chapter 4). ``racing-lib lap`` stays disabled until the closed loop meets its goals.
+Status (work in progress, issue 4). Measured with the defaults, one flying lap from the
+raceline at s = 0, plant with 4 RK4 sub-steps, on a 2-core machine:
+
+    track cost       lap [s] raceline [s] distance [m] violations failures solve [ms]
+    ims   paper        47.88   46.43       3996.4          0         0    38 / 101
+    ims   contouring   47.91   46.43       3999.7          0         0    38 / 44
+    road  paper        71.69   69.50       4192.0          0         0    44 / 75
+    road  contouring   72.91   69.50       4197.4         20         0    49 / 92
+
+(solve: median / p95; violations: control steps with the car's edge beyond the track's)
+
+Not yet done: the 15 ms median (the Hessian of 25 RK4 stages costs about 3 ms per IPOPT
+iteration interpreted), starts off the raceline, a CSV track, and the chapter. Hence
+``racing-lib lap`` stays disabled.
 """
 
 from __future__ import annotations
@@ -60,7 +70,9 @@ class NMPCOptions:
         projection_iterations: r of the projection P (the paper: 3).
         max_opponents: opponents the problem has room for.
         substeps: RK4 sub-steps per step in the prediction model.
-        speed_margin: allowed excess over the raceline speed [-].
+        speed_margin: the target speed as a fraction of the raceline's [-]; 3 % below
+            leaves the one-second horizon a margin for braking zones (with 1.0 IPOPT
+            stalls there now and then).
         rate_weight: weight of (d delta / dt)^2 [s^2/rad^2] and of (dD)^2.
         slack_weight: linear and quadratic weight of track-limit slack.
         max_iter: IPOPT iteration limit per solve.
@@ -75,7 +87,7 @@ class NMPCOptions:
     projection_iterations: int = 3
     max_opponents: int = 3
     substeps: int = 1
-    speed_margin: float = 1.02
+    speed_margin: float = 0.97
     rate_weight: float = 2.0
     slack_weight: float = 1e3
     max_iter: int = 80
