@@ -79,6 +79,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     lap is timed from the start.
     """
     options = options or NMPCOptions()
+    wall_t0 = time.perf_counter()
     planner = planner or Planner(line, track, car, options)
     dt = options.dt
     plant = model(plant_car or car).step_function(dt, plant_substeps)
@@ -135,4 +136,5 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
                   success=np.array(success, dtype=bool), statuses=statuses,
                   lap_times=lap_times, track_limit_violations=violations, distance=distance,
                   laps_completed=len(lap_times),
-                  extra={"planner_build_s": planner.build_s, "wall_s": time.perf_counter()})
+                  extra={"planner_build_s": planner.build_s,
+                         "wall_s": time.perf_counter() - wall_t0})
