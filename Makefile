@@ -46,7 +46,7 @@ PYTEST_ARGS ?=
 NBVAL_CELL_TIMEOUT ?= 900
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 
-.PHONY: help venv lint unit nbval book book-strict book-assets book-toc \
+.PHONY: help venv lint unit notebooks nbval book book-strict book-assets book-toc \
         check-offline browser-check chromium test clean distclean
 
 help:
@@ -54,6 +54,7 @@ help:
 	@echo "make test           ruff, unit tests, nbval on notebooks/, strict book build, browser check"
 	@echo "make lint           ruff check ."
 	@echo "make unit           pytest tests"
+	@echo "make notebooks      re-execute notebooks/ in place (commit the outputs afterwards)"
 	@echo "make nbval          pytest --nbval-lax notebooks/ (cell timeout $(NBVAL_CELL_TIMEOUT) s)"
 	@echo "make book-assets    npm ci in book/ and copy MathJax, RequireJS, widget manager to book/_offline"
 	@echo "make browser-check  headless Chromium renders the built book (installs chromium when root)"
@@ -88,6 +89,10 @@ lint: $(STAMP)
 
 unit: $(STAMP)
 	$(BIN)/pytest tests --junitxml=$(REPORTS)/unit.xml $(PYTEST_ARGS)
+
+# Re-run every notebook in place (outputs and widget state), e.g. after a library change.
+notebooks: $(STAMP)
+	$(BIN)/python scripts/execute_notebooks.py $(NOTEBOOKS)
 
 nbval: $(STAMP)
 ifeq ($(NOTEBOOKS),)
