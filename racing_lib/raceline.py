@@ -743,9 +743,9 @@ def dynamic_defects(line: Raceline, car: VehicleParams, substeps: int = 8) -> di
     return {"defect_position_m": float(pos.max()), "defect_speed_mps": float(speed.max())}
 
 
-def projection_accuracy(line: Raceline, track: Track, iterations: tuple[int, ...] = (1, 2, 3,
-                                                                                  4, 5),
-                        spacing: float = 10.0, offsets: int = 5,
+def projection_accuracy(line: Raceline, track: Track,
+                        iterations: tuple[int, ...] = (1, 2, 3, 4, 5), spacing: float = 10.0,
+                        offsets: int = 5,
                         guess_error: float | None = None) -> dict[int, dict[str, float]]:
     """Error of the r-iteration projection P against the exact one (the paper: r = 3).
 
