@@ -332,14 +332,14 @@ class Planner:
         U = np.tile(u_prev, (N, 1))
         return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (N + 1))]
 
-    def _s_guess(self, state: np.ndarray, z: np.ndarray, s0: float) -> np.ndarray:
+    def _s_guess(self, z: np.ndarray, s0: float) -> np.ndarray:
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES)
         s = np.empty(N + 1)
         s[0] = s0
         for k in range(1, N + 1):  # each from the one before, so the chain never jumps
             s[k] = float(self.line.project(X[k, 0], X[k, 1], iterations=4,
-                                           s_guess=s[k - 1] + 0.0))
+                                           s_guess=s[k - 1]))
         return s
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
@@ -369,7 +369,7 @@ class Planner:
             z0 = self.initial_guess(state, s0, u_prev)
         z0 = z0.copy()
         z0[:N_STATES] = state
-        s_guess = self._s_guess(state, z0, s0)
+        s_guess = self._s_guess(z0, s0)
         self._s_guess_last = s_guess
         p = self._parameters(state, u_prev, s_guess, alpha_cd, opponents)
         kwargs: dict[str, Any] = {}

@@ -679,10 +679,10 @@ def _to_raceline(track: Track, sol: _Solution, method: str, centre_time: float,
     return line
 
 
-def _path_raceline(track: Track, s: np.ndarray, n: np.ndarray,
-                   guess: tuple[np.ndarray, np.ndarray], centre_time: float,
-                   compute_s: float) -> Raceline:
-    """A Raceline from a path and its quasi-steady profile (the mincurv method)."""
+def _path_raceline(track: Track, s: np.ndarray, guess: tuple[np.ndarray, np.ndarray],
+                   centre_time: float, compute_s: float) -> Raceline:
+    """A Raceline from a path guess (n in its first state column) and its quasi-steady
+    profile: the mincurv method."""
     states, inputs = guess
     sol = _Solution(s=s, states=states, inputs=inputs, lap_time=float("nan"),
                     stats={"status": "quasi-steady speed profile"})
@@ -695,8 +695,7 @@ def check(line: Raceline, track: Track, car: VehicleParams,
 
     Raises RacelineError naming the first violation. Returns the margins found.
     """
-    n_track = track.lateral_offset(line.x, line.y)
-    s_track, _ = track.project(line.x, line.y)
+    s_track, n_track = track.project(line.x, line.y)
     pt = track.interpolate(s_track)
     half = 0.5 * car.width
     left_gap = pt.w_left - half - n_track
@@ -836,10 +835,9 @@ def optimise(track: Track, car: VehicleParams | None = None, method: str = "mint
     guess = _path_guess(track, car, s, n_mc)
     if method == "mincurv":
         # Like for like: the centreline baseline gets the same quasi-steady profile.
-        centre = _path_raceline(track, s, np.zeros_like(s), _path_guess(track, car, s,
-                                                                       np.zeros_like(s)),
+        centre = _path_raceline(track, s, _path_guess(track, car, s, np.zeros_like(s)),
                                 float("nan"), 0.0)
-        line = _path_raceline(track, s, n_mc, guess, centre.lap_time,
+        line = _path_raceline(track, s, guess, centre.lap_time,
                               time.perf_counter() - t0)
     else:
         say("building the minimum-time problem (%d intervals)", len(s))

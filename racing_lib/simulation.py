@@ -105,8 +105,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         s_next = float(line.project(x_next[0], x_next[1], iterations=4,
                                     s_guess=s_unwrapped + x[3] * dt))
         s_unwrapped = s_next
-        n = track.lateral_offset(x_next[0], x_next[1])
-        s_t, _ = track.project(x_next[0], x_next[1])
+        s_t, n = track.project(x_next[0], x_next[1])
         pt = track.interpolate(s_t)
         if n > pt.w_left - half + 1e-6 or -n > pt.w_right - half + 1e-6:
             violations += 1
