@@ -18,10 +18,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
 
 # Subcommands of DESIGN.md that later issues implement: name -> what is missing.
 NOT_YET = {
-    "lap": "the local NMPC and closed-loop laps (issue 4)",
     "race": "overtaking and the multi-car race (issue 5)",
     "bench": "the real-time solver benchmark (issue 6)",
 }
@@ -89,6 +89,30 @@ def cmd_raceline(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def cmd_lap(args: argparse.Namespace) -> dict[str, Any]:
+    """Closed-loop laps with the NMPC on the raceline; a progress bar on stderr."""
+    from racing_lib.nmpc import NMPCOptions
+    from racing_lib.params import av21
+    from racing_lib.raceline import optimise
+    from racing_lib.simulation import drive_laps, named_start
+
+    if args.laps < 1:
+        raise CliError(f"--laps must be at least 1, got {args.laps}")
+    track = _load_track(args.track)
+    car = av21()
+    line = optimise(track, car, method=args.raceline, progress=True)
+    log = drive_laps(line, track, car, laps=args.laps, options=NMPCOptions(cost=args.cost),
+                     x0=named_start(line, track, car, args.start), progress=True)
+    if log.laps_completed < args.laps:
+        raise RuntimeError(f"the car completed {log.laps_completed} of {args.laps} laps "
+                           f"({log.summary()['solver_failures']} solver failures)")
+    result = {"track": track.name, "cost": args.cost, "start": args.start,
+              "raceline_lap_time_s": round(line.lap_time, 3), **log.summary(),
+              "max_lateral_error_m": round(log.max_lateral_error(line), 3),
+              "planner_build_s": round(log.extra["planner_build_s"], 2)}
+    return result
+
+
 def _not_yet(name: str) -> Callable[[argparse.Namespace], dict[str, Any]]:
     def command(_args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"'racing-lib {name}' is not available yet: it needs {NOT_YET[name]}")
@@ -121,10 +145,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE.csv", help="write the raceline as CSV")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
 
-    p = add("lap", "drive closed-loop laps with the NMPC", _not_yet("lap"))
+    p = add("lap", "drive closed-loop laps with the NMPC", cmd_lap)
     p.add_argument("--track", required=True, metavar="NAME|FILE")
-    p.add_argument("--cost", choices=("paper", "contouring"), default="paper")
+    p.add_argument("--cost", choices=("paper", "contouring"), default="paper",
+                   help="the paper's progress term or the contouring baseline")
     p.add_argument("--laps", type=int, default=1)
+    p.add_argument("--start", choices=STARTS, default="raceline",
+                   help="where the car starts: on the raceline, beside it, slow or at an "
+                        "angle (see racing_lib.simulation.named_start)")
+    p.add_argument("--raceline", choices=("mintime", "mincurv"), default="mintime",
+                   help="the reference line")
 
     p = add("race", "race against opponents", _not_yet("race"))
     p.add_argument("--track", required=True, metavar="NAME|FILE")

@@ -50,7 +50,7 @@ class CostWeights:
     alpha_safe: float = 0.07
     s_do: float = 0.5
     k_do: float = -12.0
-    q_contour: float = 0.05
+    q_contour: float = 0.5
     q_lag: float = 0.05
     q_progress: float = 1.0
 

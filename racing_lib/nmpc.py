@@ -56,6 +56,22 @@ from racing_lib.track import Track
 from racing_lib.vehicle import N_CONTROLS, N_STATES, forces, model, rk4
 
 COSTS = ("paper", "contouring")
+HESSIANS = ("euler", "exact")
+
+# IPOPT for warm-started real-time solves: a small fixed barrier (the warm start is
+# already near the solution, adaptive mu re-opens it), tight bound pushes so the warm
+# start is kept, no gradient scaling (it costs a Jacobian per solve and changes little).
+IPOPT_TUNED: dict[str, Any] = {
+    "mu_strategy": "monotone", "mu_init": 1e-4,
+    "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9, "warm_start_slack_bound_push": 1e-9,
+    "nlp_scaling_method": "none", "acceptable_tol": 1e-2, "acceptable_iter": 3,
+    "linear_solver": "mumps",
+}
+# From a cold start (the first solve, after a failure or a reset) IPOPT's own barrier
+# strategy is the robust choice.
+IPOPT_COLD: dict[str, Any] = {"mu_strategy": "adaptive", "mu_init": 0.1,
+                              "warm_start_init_point": "no"}
 
 
 @dataclass(frozen=True)
@@ -78,6 +94,9 @@ class NMPCOptions:
         max_iter: IPOPT iteration limit per solve.
         tol: IPOPT tolerance.
         ipopt: further IPOPT options, overriding the defaults.
+        hessian: "euler" (each RK4 step's curvature from one Euler step: a fifth of the
+            cost, the same solution) or "exact".
+        edge_margin: room kept between the car's edge and the track's [m].
     """
 
     horizon: int = 25
@@ -93,10 +112,15 @@ class NMPCOptions:
     max_iter: int = 80
     tol: float = 1e-4
     ipopt: dict[str, Any] = field(default_factory=dict)
+    hessian: str = "euler"
+    edge_margin: float = 0.2
 
     def __post_init__(self) -> None:
         if self.cost not in COSTS:
             raise ValueError(f"NMPCOptions.cost must be one of {COSTS}, got {self.cost!r}")
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"NMPCOptions.hessian must be one of {HESSIANS}, "
+                             f"got {self.hessian!r}")
         if self.horizon < 2 or self.dt <= 0 or self.substeps < 1:
             raise ValueError("NMPCOptions: horizon >= 2, dt > 0 and substeps >= 1 needed")
         if self.projection_iterations < 1 or self.max_opponents < 0:
@@ -137,20 +161,64 @@ class Plan:
     cost: float
 
 
-_FAR = 1e5  # where an absent opponent is parked [m]
 _N_REF = 15  # rows of the local raceline model per stage
 
 
-def _room(line: Raceline, track: Track, car: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    """Room left and right of the raceline to the track edges, less half the car [m]."""
+def _shift_rows(a: np.ndarray) -> np.ndarray:
+    """Rows (one per stage) moved one stage on, the last one repeated."""
+    return np.vstack([a[1:], a[-1:]])
+
+
+def _room(line: Raceline, track: Track, car: VehicleParams,
+          margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Room left and right of the raceline to the track edges, less half the car [m].
+
+    ``margin`` more is kept free for what the local model of the edges misses (the
+    raceline is not parallel to them) and for the plant's finer integration. A raceline
+    that itself runs closer than that to an edge gets a negative room there: the
+    planner then keeps a little inside the raceline.
+    """
     s_track, n_line = track.project(line.x, line.y)
     pt = track.interpolate(s_track)
     half = 0.5 * car.width
-    return pt.w_left - n_line - half, pt.w_right + n_line - half
+    left, right = pt.w_left - n_line - half, pt.w_right + n_line - half
+    if np.any(left < -0.05) or np.any(right < -0.05):
+        raise ValueError("the raceline leaves less than half a car width to the edge")
+    return left - margin, right - margin
+
+
+@dataclass
+class _Problem:
+    """One NLP of the planner: the solver for a given number of opponents."""
+
+    nlp: dict[str, ca.SX]
+    options: dict[str, Any]
+    ds_of: ca.Function  # (z, p) -> the projection steps ds_k of the plan
+    n_opponents: int
+    build_s: float = 0.0
+    _solvers: dict[bool, ca.Function] = field(default_factory=dict)
+
+    def solver(self, warm: bool) -> ca.Function:
+        """IPOPT tuned for warm starts, or with its defaults for a cold start (built once)."""
+        if warm not in self._solvers:
+            t0 = time.perf_counter()
+            options = dict(self.options)
+            if not warm:
+                options["ipopt"] = {**options["ipopt"], **IPOPT_COLD}
+            self._solvers[warm] = ca.nlpsol(f"nmpc{self.n_opponents}", "ipopt", self.nlp,
+                                            options)
+            self.build_s += time.perf_counter() - t0
+        return self._solvers[warm]
 
 
 class Planner:
-    """The NMPC, built once for a raceline, a track and a car; :meth:`solve` each step."""
+    """The NMPC, built once for a raceline, a track and a car; :meth:`solve` each step.
+
+    There is one NLP per number of opponents in view (0 to ``max_opponents``), built on
+    first use: all of them share the variables and constraints, so a warm start carries
+    over when an opponent comes into view, and the cost of the opponent terms is paid
+    only while there are opponents.
+    """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
                  options: NMPCOptions | None = None):
@@ -159,12 +227,42 @@ class Planner:
         self.failures = 0
         self.solves = 0
         self._previous: Plan | None = None
-        N, M, w = opt.horizon, opt.max_opponents, opt.weights
-        room_left, room_right = _room(line, track, car)
-        if np.any(room_left < 0) or np.any(room_right < 0):
-            raise ValueError("the raceline leaves less than half a car width to the edge")
+        N = opt.horizon
+        room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
+        # Constraint rows: x0 (6), then per stage k = 0..N the path rows (left edge, right
+        # edge, speed), then per step k = 0..N-1 the shooting gap (6) and the steering rate.
+        self._n_x = N_STATES * (N + 1)
+        self._n_u = N_CONTROLS * N
+        rate = car.delta_rate_max * opt.dt
+        self.lbg = np.r_[np.zeros(N_STATES), np.tile([-np.inf, 0.0, -np.inf], N + 1),
+                         np.tile(np.r_[np.zeros(N_STATES), -rate], N)]
+        self.ubg = np.r_[np.zeros(N_STATES), np.tile([0.0, np.inf, 0.0], N + 1),
+                         np.tile(np.r_[np.zeros(N_STATES), rate], N)]
+        big = 1e3
+        self.lbx = np.r_[np.tile([-1e6, -1e6, -1e6, 1.0, -big, -big], N + 1),
+                         np.tile([-car.delta_max, -1.0], N), np.zeros(2 * (N + 1))]
+        self.ubx = np.r_[np.tile([1e6, 1e6, 1e6, 150.0, big, big], N + 1),
+                         np.tile([car.delta_max, 1.0], N), np.full(2 * (N + 1), np.inf)]
+        self._problems: dict[int, _Problem] = {}
+        self._problem(0)
+        self._z_prev: np.ndarray | None = None
+        self._lam_prev: tuple[np.ndarray, np.ndarray] | None = None
 
+    @property
+    def build_s(self) -> float:
+        """Seconds spent building the NLPs so far."""
+        return sum(p.build_s for p in self._problems.values())
+
+    def _problem(self, n_opponents: int) -> _Problem:
+        if n_opponents not in self._problems:
+            self._problems[n_opponents] = self._build(n_opponents)
+        return self._problems[n_opponents]
+
+    def _build(self, M: int) -> _Problem:
+        t0 = time.perf_counter()
+        opt, car = self.options, self.car
+        N, w = opt.horizon, opt.weights
         X = ca.SX.sym("X", N_STATES, N + 1)
         U = ca.SX.sym("U", N_CONTROLS, N)
         slack = ca.SX.sym("slack", N + 1)  # track limits
@@ -180,10 +278,10 @@ class Planner:
         opp_size = ca.SX.sym("opp_size", 2 * M)  # length, width
 
         xs, us, a_cd = ca.SX.sym("x", N_STATES), ca.SX.sym("u", N_CONTROLS), ca.SX.sym("a")
-        step = ca.Function("F", [xs, us, a_cd],
-                           [rk4(model(car).ode, xs, us, a_cd, opt.dt, opt.substeps)])
+        ode = model(car).ode
+        step = ca.Function("F", [xs, us, a_cd], [rk4(ode, xs, us, a_cd, opt.dt, opt.substeps)])
 
-        g, lbg, ubg = [X[:, 0] - x0], [0.0] * N_STATES, [0.0] * N_STATES
+        path_rows, shooting_rows, euler_rows = [], [], []
         J = 0
         s_proj = []
         half_l, half_w = 0.5 * car.length, 0.5 * car.width
@@ -212,14 +310,10 @@ class Planner:
             line_curv = r_[7] + r_[8] * ds
             line_speed = r_[9] + r_[10] * ds
             room_l, room_r = r_[11] + r_[12] * ds, r_[13] + r_[14] * ds
-            # X_l: between the boundaries, softened.
-            g += [lateral - room_l - slack[k], lateral + room_r + slack[k]]
-            lbg += [-ca.inf, 0.0]
-            ubg += [0.0, ca.inf]
             speed = ca.sqrt(vx**2 + vy**2)
-            g.append(speed - opt.speed_margin * line_speed - vslack[k])
-            lbg.append(-ca.inf)
-            ubg.append(0.0)
+            # X_l: between the boundaries, softened; and the raceline's speed as a ceiling.
+            path_rows += [lateral - room_l - slack[k], lateral + room_r + slack[k],
+                          speed - opt.speed_margin * line_speed - vslack[k]]
             J += opt.slack_weight * (slack[k] + slack[k] ** 2) + 10.0 * (vslack[k] ** 2)
             if k == 0:
                 continue
@@ -243,57 +337,47 @@ class Planner:
                 J += w.k_dt * costs.drafting_cost(dx, dy, w) * opt.dt
         for k in range(N):
             uk = U[:, k]
-            g.append(X[:, k + 1] - step(X[:, k], uk, alpha_cd[k]))
-            lbg += [0.0] * N_STATES
-            ubg += [0.0] * N_STATES
+            du = uk - (u_prev if k == 0 else U[:, k - 1])
+            shooting_rows += [X[:, k + 1] - step(X[:, k], uk, alpha_cd[k]), du[0]]
+            euler_rows += [X[:, k + 1] - X[:, k] - opt.dt * ode(X[:, k], uk, alpha_cd[k]),
+                           du[0]]
             fo = forces(X[3, k], X[4, k], X[5, k], uk[0], uk[1], car, alpha_cd[k])
             J += w.k_st * costs.slip_cost(fo["alpha_F"], fo["alpha_R"], w) * opt.dt
-            du = uk - (u_prev if k == 0 else U[:, k - 1])
-            g.append(du[0])
-            lbg.append(-car.delta_rate_max * opt.dt)
-            ubg.append(car.delta_rate_max * opt.dt)
             J += opt.rate_weight * ((du[0] / opt.dt) ** 2 * 0.01 + du[1] ** 2)
 
-        self._n_g = len(lbg)
         z = ca.vertcat(ca.vec(X), ca.vec(U), slack, vslack)
         p = ca.vertcat(x0, u_prev, ca.vec(ref), alpha_cd, ca.vec(opp), opp_size)
-        nlp = {"x": z, "p": p, "f": J, "g": ca.vertcat(*g)}
+        g = ca.vertcat(X[:, 0] - x0, *path_rows, *shooting_rows)
+        assert g.numel() == self.lbg.size
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
-                 "acceptable_tol": 1e-2, "acceptable_iter": 3, "mu_strategy": "adaptive",
-                 "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                 "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3,
-                 "linear_solver": "mumps", **opt.ipopt}
-        t0 = time.perf_counter()
-        self.solver = ca.nlpsol("nmpc", "ipopt", nlp, {"print_time": False, "ipopt": ipopt})
-        self.build_s = time.perf_counter() - t0
-        self._ds_of = ca.Function("ds_of", [z, p], [ca.vertcat(*s_proj)])
-        self.lbg, self.ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
-        big = 1e3
-        lbx = np.r_[np.tile([-1e6, -1e6, -1e6, 1.0, -big, -big], N + 1),
-                    np.tile([-car.delta_max, -1.0], N), np.zeros(2 * (N + 1))]
-        ubx = np.r_[np.tile([1e6, 1e6, 1e6, 150.0, big, big], N + 1),
-                    np.tile([car.delta_max, 1.0], N), np.full(2 * (N + 1), np.inf)]
-        self.lbx, self.ubx = lbx, ubx
-        self._n_x = N_STATES * (N + 1)
-        self._z_prev: np.ndarray | None = None
-        self._lam_prev: tuple[np.ndarray, np.ndarray] | None = None
+                 **IPOPT_TUNED, **opt.ipopt}
+        nlp_options: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
+        if opt.hessian == "euler":
+            # The Hessian of the Lagrangian with each RK4 step's curvature replaced by that
+            # of one Euler step (the same to O(dt^2)): about a fifth of the exact Hessian's
+            # cost. Gradients and Jacobians stay exact, so the solution is the same.
+            g_euler = ca.vertcat(X[:, 0] - x0, *path_rows, *euler_rows)
+            lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+            hess = ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g_euler), z)[0])
+            nlp_options["hess_lag"] = ca.Function(
+                "nlp_hess_l", [z, p, lam_f, lam_g], [hess],
+                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        problem = _Problem({"x": z, "p": p, "f": J, "g": g}, nlp_options,
+                           ca.Function("ds_of", [z, p], [ca.vertcat(*s_proj)]), M)
+        problem.solver(warm=True)
+        problem.build_s = time.perf_counter() - t0
+        return problem
 
     # ----------------------------------------------------------------------------------
     def _parameters(self, state: np.ndarray, u_prev: np.ndarray, s_guess: np.ndarray,
                     alpha_cd: np.ndarray, opponents: list[Opponent]) -> np.ndarray:
         opt = self.options
-        N, M = opt.horizon, opt.max_opponents
-        opp = np.zeros((4 * M, N + 1))
-        size = np.tile([self.car.length, self.car.width], M).astype(float)
-        for i in range(M):
-            if i < len(opponents):
-                opp[4 * i:4 * i + 4] = opponents[i].forecast(N, opt.dt).T
-                size[2 * i:2 * i + 2] = opponents[i].length, opponents[i].width
-            else:
-                opp[4 * i] = _FAR
-                opp[4 * i + 1] = _FAR
+        N = opt.horizon
+        # Rows x, y, phi, speed of each opponent in turn, one column per stage.
+        opp = np.vstack([o.forecast(N, opt.dt).T for o in opponents] or [np.zeros((0, N + 1))])
+        sizes = np.array([(o.length, o.width) for o in opponents], dtype=float).ravel()
         return np.r_[state, u_prev, self._reference(s_guess).ravel("F"), alpha_cd,
-                     opp.ravel("F"), size]
+                     opp.ravel("F"), sizes]
 
     def _reference(self, s: np.ndarray) -> np.ndarray:
         """The local Taylor model of the raceline at the arc lengths s: (_N_REF, len(s))."""
@@ -351,7 +435,7 @@ class Planner:
             state: [X, Y, phi, v_x, v_y, r] now.
             s0: the car's arc length on the raceline (warm start of P), in [0, L).
             u_prev: the input applied last (for the rate limit).
-            opponents: detected opponents (at most ``max_opponents`` are used).
+            opponents: detected opponents (at most ``max_opponents``, the first ones).
             alpha_cd: drafting factor per stage (default 1: no tow).
             guess: an initial trajectory (``z`` layout) instead of the shifted last plan.
         """
@@ -360,6 +444,7 @@ class Planner:
         state = np.asarray(state, dtype=float).ravel()
         u_prev = np.asarray(u_prev, dtype=float).ravel()
         opponents = list(opponents or [])[:opt.max_opponents]
+        problem = self._problem(len(opponents))
         alpha_cd = np.ones(N) if alpha_cd is None else np.asarray(alpha_cd, float).ravel()
         if guess is not None:
             z0 = np.asarray(guess, dtype=float)
@@ -370,51 +455,71 @@ class Planner:
         z0 = z0.copy()
         z0[:N_STATES] = state
         s_guess = self._s_guess(z0, s0)
-        self._s_guess_last = s_guess
         p = self._parameters(state, u_prev, s_guess, alpha_cd, opponents)
         kwargs: dict[str, Any] = {}
-        if self._lam_prev is not None and guess is None:
-            kwargs = {"lam_x0": self._lam_prev[0], "lam_g0": self._lam_prev[1]}
+        warm = self._lam_prev is not None and guess is None
+        if warm:
+            kwargs = {"lam_x0": self._shifted_lam_x(self._lam_prev[0]),
+                      "lam_g0": self._shifted_lam_g(self._lam_prev[1])}
+        solver = problem.solver(warm)
         t0 = time.perf_counter()
-        sol = self.solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
-                          ubg=self.ubg, **kwargs)
+        sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                             ubg=self.ubg, **kwargs)
         elapsed = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         self.solves += 1
         status = str(stats["return_status"])
         success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
         z = np.asarray(sol["x"]).ravel()
+        iterations = int(stats.get("iter_count", -1))
         if not success or not np.all(np.isfinite(z)):
             self.failures += 1
             fallback = self._shifted(self._z_prev, state) if self._z_prev is not None else z0
             # Keep shifting the last good plan as the warm start; drop its multipliers.
             self._z_prev = fallback if self._z_prev is not None else None
             self._lam_prev = None
-            return self._plan(fallback, p, False, status, elapsed, stats, float("nan"))
+            return self._plan(problem, fallback, p, s_guess, False, status, elapsed,
+                              iterations, float("nan"))
         self._z_prev = z
         self._lam_prev = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
-        return self._plan(z, p, True, status, elapsed, stats, float(sol["f"]))
+        return self._plan(problem, z, p, s_guess, True, status, elapsed, iterations,
+                          float(sol["f"]))
 
-    def _plan(self, z: np.ndarray, p: np.ndarray, success: bool, status: str, elapsed: float,
-              stats: dict[str, Any], cost: float) -> Plan:
+    def _plan(self, problem: _Problem, z: np.ndarray, p: np.ndarray, s_guess: np.ndarray,
+              success: bool, status: str, elapsed: float, iterations: int,
+              cost: float) -> Plan:
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES)
-        U = z[self._n_x:self._n_x + N_CONTROLS * N].reshape(N, N_CONTROLS)
-        s = self._s_guess_last + np.asarray(self._ds_of(z, p)).ravel()
+        U = z[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS)
+        s = s_guess + np.asarray(problem.ds_of(z, p)).ravel()
         return Plan(u=U[0].copy(), states=X, inputs=U, s=s, success=success, status=status,
-                    solve_s=elapsed, iterations=int(stats.get("iter_count", -1)), cost=cost)
+                    solve_s=elapsed, iterations=iterations, cost=cost)
 
     def _shifted(self, z: np.ndarray, state: np.ndarray) -> np.ndarray:
         """The last plan moved one step on: the warm start and the fallback."""
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES).copy()
-        U = z[self._n_x:self._n_x + N_CONTROLS * N].reshape(N, N_CONTROLS).copy()
+        U = z[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS).copy()
         X = np.vstack([X[1:], X[-1:]])
         X[-1] = np.asarray(self._step_numeric(X[-2], U[-1])).ravel()
         U = np.vstack([U[1:], U[-1:]])
         X[0] = state
-        rest = z[self._n_x + N_CONTROLS * N:]
-        return np.r_[X.ravel(), U.ravel(), np.zeros_like(rest)]
+        slacks = z[self._n_x + self._n_u:].reshape(2, N + 1)
+        return np.r_[X.ravel(), U.ravel(), _shift_rows(slacks.T).T.ravel()]
+
+    def _shifted_lam_x(self, lam: np.ndarray) -> np.ndarray:
+        N = self.options.horizon
+        X = _shift_rows(lam[:self._n_x].reshape(N + 1, N_STATES))
+        U = _shift_rows(lam[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS))
+        slacks = _shift_rows(lam[self._n_x + self._n_u:].reshape(2, N + 1).T).T
+        return np.r_[X.ravel(), U.ravel(), slacks.ravel()]
+
+    def _shifted_lam_g(self, lam: np.ndarray) -> np.ndarray:
+        N = self.options.horizon
+        n_path = 3 * (N + 1)
+        path = _shift_rows(lam[N_STATES:N_STATES + n_path].reshape(N + 1, 3))
+        shooting = _shift_rows(lam[N_STATES + n_path:].reshape(N, N_STATES + 1))
+        return np.r_[lam[:N_STATES], path.ravel(), shooting.ravel()]
 
     def _step_numeric(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return model(self.car).step(x, u, self.options.dt, self.options.substeps)

@@ -40,6 +40,14 @@ class LapLog:
     laps_completed: int
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def lateral_errors(self, line: Raceline) -> np.ndarray:
+        """Signed distance of the car from the raceline at every logged state [m]."""
+        return np.asarray(line.lateral_error(self.states[:, 0], self.states[:, 1], self.s))
+
+    def max_lateral_error(self, line: Raceline) -> float:
+        """The largest distance of the car from the raceline [m]."""
+        return float(np.max(np.abs(self.lateral_errors(line))))
+
     def summary(self) -> dict[str, Any]:
         """The JSON fields of ``racing-lib lap``."""
         solve_ms = 1e3 * self.solve_s
@@ -66,6 +74,37 @@ def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: floa
     v = float(line.speed_at(s)) if speed is None else speed
     x, y = pos + offset * normal
     return np.array([x, y, heading, v, 0.0, 0.0])
+
+
+STARTS = ("raceline", "offset", "slow", "angle")
+
+
+def named_start(line: Raceline, track: Track, car: VehicleParams, kind: str = "raceline",
+                s: float = 0.0) -> np.ndarray:
+    """One of the standard starts at arc length s of the raceline [m]:
+
+    - ``"raceline"``: on the raceline at its speed;
+    - ``"offset"``: 3 m beside it (towards the side with more room, at most up to 0.5 m
+      from the edge), at the raceline's speed and heading;
+    - ``"slow"``: on the raceline at half its speed;
+    - ``"angle"``: on the raceline at its speed, heading 0.1 rad (5.7 deg) off, towards
+      the side with more room.
+    """
+    if kind not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {kind!r}")
+    pos = line.position(s)
+    s_track, n_line = track.project(float(pos[0]), float(pos[1]))
+    pt = track.interpolate(s_track)
+    half = 0.5 * car.width
+    left, right = float(pt.w_left) - n_line - half, float(pt.w_right) + n_line - half
+    side = 1.0 if left >= right else -1.0
+    if kind == "offset":
+        return start_state(line, s, offset=side * min(3.0, max(left, right) - 0.5))
+    if kind == "slow":
+        return start_state(line, s, speed=0.5 * float(line.speed_at(s)))
+    if kind == "angle":
+        return start_state(line, s, heading_error=side * 0.1)
+    return start_state(line, s)
 
 
 def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
@@ -95,8 +134,10 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     u_prev = np.zeros(2)
     half = 0.5 * car.width
     s_unwrapped = s_now
-    bar = tqdm(total=laps, desc=f"{options.cost} laps", unit="lap", disable=not progress,
-               leave=False)
+    # Progress in metres along the raceline, the lap count beside it.
+    bar = tqdm(total=round(laps * line.length), desc=f"{options.cost} NMPC", unit="m",
+               disable=not progress, leave=False)
+    bar_at = 0
     for k in range(steps):
         plan = planner.solve(x, float(np.mod(s_unwrapped, line.length)), u_prev)
         u = plan.u if plan.success or k > 0 else np.array([0.0, 0.0])
@@ -124,7 +165,11 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
             t_cross = t_now - dt + frac * dt
             lap_times.append(t_cross - lap_t0)
             lap_t0 = t_cross
-            bar.update(1)
+            bar.set_postfix(laps=len(lap_times), refresh=False)
+        travelled = min(round(s_unwrapped - s_log[0]), bar.total)
+        if travelled > bar_at:
+            bar.update(travelled - bar_at)
+            bar_at = travelled
         if len(lap_times) >= laps:
             break
         if not np.all(np.isfinite(x)):

@@ -1,7 +1,5 @@
-"""The local NMPC (Eq. 10) on a small oval: it builds, solves and falls back safely.
-
-Closed-loop laps are not tested yet: the planner is work in progress (issue 4).
-"""
+"""The local NMPC (Eq. 10) on a small oval: it builds, solves, falls back safely, and
+drives whole laps inside the track from on and off the raceline with both costs."""
 
 import numpy as np
 import pytest
@@ -10,7 +8,7 @@ from shapes import oval
 from racing_lib.nmpc import NMPCOptions, Opponent, Planner
 from racing_lib.params import av21
 from racing_lib.raceline import optimise
-from racing_lib.simulation import start_state
+from racing_lib.simulation import STARTS, drive_laps, named_start, start_state
 
 CAR = av21()
 
@@ -75,3 +73,45 @@ def test_two_seconds_of_closed_loop_follow_the_raceline(setup):
     assert travelled == pytest.approx(log.distance, rel=0.05)  # along the line, not across
     assert 50.0 < travelled < 90.0  # about 30 m/s or faster for 2 s
     assert log.summary()["solves"] == 50
+
+
+@pytest.mark.parametrize("cost,start", [("paper", "offset"), ("paper", "angle"),
+                                        ("contouring", "offset"), ("contouring", "slow")])
+def test_a_lap_from_off_the_raceline_stays_inside_the_track(setup, cost, start):
+    track, line = setup
+    x0 = named_start(line, track, CAR, start, s=20.0)
+    log = drive_laps(line, track, CAR, laps=1, options=NMPCOptions(cost=cost), x0=x0)
+    assert log.laps_completed == 1
+    assert log.track_limit_violations == 0
+    assert log.summary()["solver_failures"] <= 1  # the cold start may take one
+    # Back on the raceline: the second half of the lap is within a metre of it.
+    late = log.lateral_errors(line)[len(log.s) // 2:]
+    assert np.abs(late).max() < 1.0
+    assert log.lap_times[0] < 1.3 * line.lap_time
+
+
+def test_named_starts_are_where_they_say():
+    track = oval()
+    line = optimise(track, CAR, "mincurv")
+    on = named_start(line, track, CAR, "raceline", s=30.0)
+    offset = named_start(line, track, CAR, "offset", s=30.0)
+    slow = named_start(line, track, CAR, "slow", s=30.0)
+    angle = named_start(line, track, CAR, "angle", s=30.0)
+    assert abs(line.lateral_error(offset[0], offset[1], 30.0)) == pytest.approx(3.0, abs=0.01)
+    assert slow[3] == pytest.approx(0.5 * on[3])
+    assert abs(angle[2] - on[2]) == pytest.approx(0.1)
+    assert track.contains(offset[0], offset[1])
+    with pytest.raises(ValueError, match="start"):
+        named_start(line, track, CAR, "sideways")
+    assert set(STARTS) == {"raceline", "offset", "slow", "angle"}
+
+
+def test_an_opponent_in_view_switches_to_the_problem_with_its_terms(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=2))
+    x0 = start_state(line, speed=30.0)
+    planner.solve(x0, 0.0)
+    assert sorted(planner._problems) == [0]
+    far_ahead = start_state(line, s=60.0, speed=20.0)
+    plan = planner.solve(x0, 0.0, opponents=[Opponent(*far_ahead[:3], 20.0)])
+    assert plan.success and sorted(planner._problems) == [0, 1]

@@ -1,0 +1,285 @@
+"""The overtaking strategy of paper Sec. IV-B.1 and its Algorithm 1.
+
+Passing a car is a choice between two local minima of the NMPC (left or right of it);
+IPOPT finds the one its initial trajectory lies in. Every control step:
+
+1. The previous plan's N - 1 steps are checked against the detected opponents (inside
+   the sensor range), each predicted at constant speed: does the ego car come within
+   T_d of one of them?
+2. If so, the closest one is the target. If it is the same target as in the previous
+   step, its stored direction is reused; otherwise the memory is reset.
+3. With no stored direction, two initial trajectories are built by pure pursuit towards
+   X_t - d and X_t + d (d perpendicular to the target, its length from the two cars'
+   widths), both are optimised (by two planners, each keeping its own solver; in two
+   worker processes with ``parallel=True``), and the cheaper one wins; its direction is
+   stored. With a stored direction only that side is optimised, warm-started from the
+   previous plan, which already lies on that side.
+4. With no opponent near, the "straight" initial trajectory: the previous plan shifted.
+
+The first input of the result is applied.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner
+from racing_lib.params import VehicleParams
+from racing_lib.raceline import Raceline
+from racing_lib.track import Track
+from racing_lib.tracking import TrackingGains, pure_pursuit, rate_limited, speed_command
+from racing_lib.vehicle import N_CONTROLS, N_STATES, model
+
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class OvertakingOptions:
+    """Settings of Algorithm 1.
+
+    Attributes:
+        vicinity: T_d, the distance between a planned ego position and an opponent's
+            predicted position that starts the strategy [m].
+        sensor_range: opponents further than this from the ego car are not detected [m].
+        side_factor: |d| as a multiple of half the sum of the two cars' widths [-]
+            (2: the gap between the cars is one car width).
+        memory: reuse the stored direction for the same target (Algorithm 1); off, both
+            sides are optimised at every step (for the flip-flop comparison).
+        parallel: optimise the two candidates in two worker processes.
+    """
+
+    vicinity: float = 15.0
+    sensor_range: float = 120.0
+    side_factor: float = 2.0
+    memory: bool = True
+    parallel: bool = False
+
+    def __post_init__(self) -> None:
+        if self.vicinity <= 0 or self.sensor_range <= 0 or self.side_factor <= 0:
+            raise ValueError("OvertakingOptions: vicinity, sensor_range and side_factor "
+                             "must be positive")
+
+
+@dataclass
+class Decision:
+    """What Algorithm 1 did at one step."""
+
+    plan: Plan
+    target: int | None  # index of the target opponent in the list passed, or None
+    direction: str  # "straight", "left" or "right"
+    candidates: dict[str, Plan]  # the plans optimised this step, by side
+    reused: bool  # the direction came from the memory
+
+
+def detected(state: np.ndarray, opponents: list[Opponent], sensor_range: float) -> list[int]:
+    """Indices of the opponents within the sensor range of the ego car."""
+    return [i for i, o in enumerate(opponents)
+            if np.hypot(o.x - state[0], o.y - state[1]) <= sensor_range]
+
+
+def closest_in_vicinity(plan_xy: np.ndarray, opponents: list[Opponent], dt: float,
+                        vicinity: float) -> int | None:
+    """The opponent that a planned path (rows x, y from now on) comes closest to, if that
+    is within ``vicinity``; each opponent is predicted at constant speed."""
+    best, best_distance = None, vicinity
+    n = len(plan_xy) - 1
+    for i, o in enumerate(opponents):
+        forecast = o.forecast(n, dt)
+        gap = float(np.min(np.hypot(plan_xy[:, 0] - forecast[:, 0],
+                                    plan_xy[:, 1] - forecast[:, 1])))
+        if gap < best_distance:
+            best, best_distance = i, gap
+    return best
+
+
+def pursuit_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent, side: str,
+                       offset: float, line: Raceline, car: VehicleParams,
+                       options: NMPCOptions, s0: float,
+                       gains: TrackingGains | None = None) -> np.ndarray:
+    """An initial trajectory (the planner's ``z`` layout) towards one side of ``target``.
+
+    Pure pursuit aims at X_t + d (left) or X_t - d (right), d = ``offset`` times the
+    target's left normal, with the target predicted at constant speed; the aim point is
+    kept at least one look-ahead distance ahead of the car along the target's heading.
+    The speed controller holds the raceline's speed (times the planner's margin).
+    """
+    gains = gains or TrackingGains()
+    N, dt = options.horizon, options.dt
+    sign = 1.0 if side == "left" else -1.0
+    forecast = target.forecast(N, dt)
+    normal = np.array([-np.sin(target.phi), np.cos(target.phi)])
+    heading = np.array([np.cos(target.phi), np.sin(target.phi)])
+    step = model(car).step_function(dt, options.substeps)
+    X = np.empty((N + 1, N_STATES))
+    U = np.empty((N, N_CONTROLS))
+    X[0] = state
+    delta = float(u_prev[0])
+    s = s0
+    for k in range(N):
+        x = X[k]
+        speed = float(np.hypot(x[3], x[4]))
+        lookahead = max(gains.min_lookahead, gains.lookahead_time * speed)
+        aim = forecast[min(k + 1, N), :2] + sign * offset * normal
+        ahead = float(np.dot(aim - x[:2], heading))
+        if ahead < lookahead:
+            aim = aim + (lookahead - ahead) * heading
+        delta = rate_limited(pure_pursuit(x, aim[0], aim[1], car), delta, car, dt)
+        v_target = options.speed_margin * float(line.speed_at(s))
+        U[k] = delta, speed_command(speed, v_target, gains)
+        X[k + 1] = np.asarray(step(x, U[k], 1.0)).ravel()
+        s += speed * dt
+    return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (N + 1))]
+
+
+# ---- worker processes for the parallel candidates ----------------------------------------
+_WORKER: dict[str, Planner] = {}
+
+
+def _worker_init(line: Raceline, track: Track, car: VehicleParams,
+                 options: NMPCOptions) -> None:
+    _WORKER["planner"] = Planner(line, track, car, options)
+
+
+def _worker_solve(args: tuple[Any, ...]) -> tuple[Plan, np.ndarray | None, Any]:
+    planner = _WORKER["planner"]
+    planner.reset()
+    plan = planner.solve(*args)
+    return plan, planner._z_prev, planner._lam_prev
+
+
+class OvertakingPlanner:
+    """Algorithm 1 around the NMPC: :meth:`step` once per control step.
+
+    Args:
+        line, track, car: as for :class:`~racing_lib.nmpc.Planner`.
+        options: the NMPC's settings (all planners share them).
+        overtaking: Algorithm 1's settings.
+    """
+
+    def __init__(self, line: Raceline, track: Track, car: VehicleParams,
+                 options: NMPCOptions | None = None,
+                 overtaking: OvertakingOptions | None = None):
+        self.line, self.track, self.car = line, track, car
+        self.options = options or NMPCOptions()
+        self.overtaking = overtaking or OvertakingOptions()
+        self.main = Planner(line, track, car, self.options)
+        self._candidates: dict[str, Planner] = {}
+        self._pool: ProcessPoolExecutor | None = None
+        self.memory: dict[int, str] = {}  # target id -> stored direction
+        self._last_target: int | None = None
+        self.switches = 0  # changes of the chosen side while the target stays the same
+        self._last_direction: str | None = None
+
+    @property
+    def failures(self) -> int:
+        """Failed solves of the plans that were applied."""
+        return self.main.failures
+
+    def close(self) -> None:
+        """Stop the worker processes, if any."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def _candidate_planner(self, side: str) -> Planner:
+        if side not in self._candidates:
+            self._candidates[side] = Planner(self.line, self.track, self.car, self.options)
+        return self._candidates[side]
+
+    def _solve_sides(self, sides: tuple[str, ...], args: dict[str, tuple[Any, ...]]
+                     ) -> dict[str, tuple[Plan, np.ndarray | None, Any]]:
+        if self.overtaking.parallel and len(sides) > 1:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    2, initializer=_worker_init,
+                    initargs=(self.line, self.track, self.car, self.options))
+            futures: dict[str, Future] = {side: self._pool.submit(_worker_solve, args[side])
+                                          for side in sides}
+            return {side: f.result() for side, f in futures.items()}
+        results = {}
+        for side in sides:
+            planner = self._candidate_planner(side)
+            planner.reset()
+            plan = planner.solve(*args[side])
+            results[side] = plan, planner._z_prev, planner._lam_prev
+        return results
+
+    def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
+             ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
+        """One control step of Algorithm 1.
+
+        Args:
+            state, s0, u_prev, alpha_cd: as for :meth:`Planner.solve`.
+            opponents: every opponent (the sensor range is applied here).
+            ids: a stable identity per opponent (default: its index), for the memory.
+        """
+        state = np.asarray(state, dtype=float).ravel()
+        u_prev = np.asarray(u_prev, dtype=float).ravel()
+        ids = list(range(len(opponents))) if ids is None else list(ids)
+        opt, ot = self.options, self.overtaking
+        seen = detected(state, opponents, ot.sensor_range)
+        # The nearest opponents in view are the ones the NMPC can hold.
+        seen.sort(key=lambda i: np.hypot(opponents[i].x - state[0], opponents[i].y - state[1]))
+        seen = seen[:opt.max_opponents]
+        in_view = [opponents[i] for i in seen]
+        target = None
+        if in_view and self.main._z_prev is not None:
+            planned = self.main._shifted(self.main._z_prev, state)
+            xy = planned[:self.main._n_x].reshape(-1, N_STATES)[:opt.horizon, :2]
+            near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
+            target = None if near is None else seen[near]
+        elif in_view:
+            # No previous plan yet: check the straight initial trajectory instead.
+            guess = self.main.initial_guess(state, s0, u_prev)
+            xy = guess[:self.main._n_x].reshape(-1, N_STATES)[:opt.horizon, :2]
+            near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
+            target = None if near is None else seen[near]
+        if target is None:
+            self.memory.clear()
+            self._last_target = None
+            plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+            return Decision(plan, None, "straight", {}, False)
+
+        target_id = ids[target]
+        stored = None
+        if target_id == self._last_target and ot.memory:
+            stored = self.memory.get(target_id)
+        else:
+            self.memory.clear()
+            if target_id != self._last_target:
+                self._last_direction = None  # a new target: its first choice is no switch
+        self._last_target = target_id
+        if stored is not None:
+            plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+            if plan.success:
+                self._record(stored)
+                return Decision(plan, target, stored, {stored: plan}, True)
+            # The stored side failed: decide afresh below (the failure is counted).
+        o = opponents[target]
+        offset = ot.side_factor * 0.5 * (o.width + self.car.width)
+        args = {side: (state, s0, u_prev, in_view, alpha_cd,
+                       pursuit_trajectory(state, u_prev, o, side, offset, self.line,
+                                          self.car, opt, s0))
+                for side in SIDES}
+        results = self._solve_sides(SIDES, args)
+        plans = {side: r[0] for side, r in results.items()}
+        good = [side for side in SIDES if plans[side].success]
+        if not good:
+            # Neither side converged: the main planner's shifted plan is the fallback.
+            plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+            return Decision(plan, target, "straight", plans, False)
+        best = min(good, key=lambda side: plans[side].cost)
+        _, z, lam = results[best]
+        self.main._z_prev, self.main._lam_prev = z, lam
+        self.memory[target_id] = best
+        self._record(best)
+        return Decision(plans[best], target, best, plans, False)
+
+    def _record(self, direction: str) -> None:
+        if self._last_direction in SIDES and direction != self._last_direction:
+            self.switches += 1
+        self._last_direction = direction
