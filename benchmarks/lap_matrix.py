@@ -55,13 +55,14 @@ def main() -> None:
         print(json.dumps(rows, indent=1))
         return
     head = (f"{'track':<6} {'cost':<10} {'start':<8} {'lap [s]':>8} {'line [s]':>8} "
-            f"{'dist [m]':>8} {'viol':>4} {'fail':>4} {'max|n| [m]':>10} "
+            f"{'dist [m]':>8} {'viol':>4} {"fail":>4} {"retry":>5} {"max|n| [m]":>10} "
             f"{'median [ms]':>11} {'p95 [ms]':>8}")
     print(head)
     for r in rows:
         print(f"{r['track']:<6} {r['cost']:<10} {r['start']:<8} {r['lap_time_s'] or 0:>8.2f} "
               f"{r['raceline_lap_s']:>8.2f} {r['distance_m']:>8.1f} "
               f"{r['track_limit_violations']:>4d} {r['solver_failures']:>4d} "
+              f"{r['solver_retries']:>5d} "
               f"{r['max_lateral_m']:>10.2f} {r['solve_ms_median']:>11.1f} "
               f"{r['solve_ms_p95']:>8.1f}")
 

@@ -124,11 +124,23 @@ def drafting_cost(dx: Any, dy: Any, w: CostWeights) -> Any:
     return op.sqrt(dy**2 + 0.01) * (1 - sigmoid(w.s_do * (dx - w.k_do)))
 
 
+SMOOTH_SLIP = 0.005  # rad, smoothing of the corner of max(|alpha| - alpha_safe, 0)
+
+
 def slip_cost(alpha_F: Any, alpha_R: Any, w: CostWeights) -> Any:
-    """C_st of Eq. 9: squared excess of |alpha_F|, |alpha_R| over alpha_safe [rad^2]."""
+    """C_st of Eq. 9: squared excess of |alpha_F|, |alpha_R| over alpha_safe [rad^2].
+
+    max(z, 0) is rounded over SMOOTH_SLIP: a car held at the tyre's limit in a long
+    corner sits right at alpha_safe, where the plain max has a jump in its second
+    derivative that makes the interior-point iterations cycle.
+    """
     op = ops_for(alpha_F, alpha_R)
-    return (op.fmax(op.abs(alpha_F) - w.alpha_safe, 0) ** 2
-            + op.fmax(op.abs(alpha_R) - w.alpha_safe, 0) ** 2)
+
+    def excess(alpha: Any) -> Any:
+        z = op.sqrt(alpha**2 + 1e-8) - w.alpha_safe
+        return 0.5 * (z + op.sqrt(z**2 + SMOOTH_SLIP**2))
+
+    return excess(alpha_F) ** 2 + excess(alpha_R) ** 2
 
 
 def contouring_cost(lateral_error: Any, lag_error: Any, progress: Any, w: CostWeights) -> Any:

@@ -70,6 +70,7 @@ IPOPT_TUNED: dict[str, Any] = {
 }
 # From a cold start (the first solve, after a failure or a reset) IPOPT's own barrier
 # strategy is the robust choice.
+EULER_MAX_ITER = 20  # warm solves with the Euler Hessian; then the exact one takes over
 IPOPT_COLD: dict[str, Any] = {"mu_strategy": "adaptive", "mu_init": 0.1,
                               "warm_start_init_point": "no"}
 
@@ -129,7 +130,12 @@ class NMPCOptions:
 
 @dataclass
 class Opponent:
-    """An opponent as the planner sees it: pose, speed and size (constant-speed forecast)."""
+    """An opponent as the planner sees it: pose, speed, size and its predicted motion.
+
+    Without a ``prediction`` it is forecast driving straight on at constant speed; the
+    race simulator passes a prediction along the raceline instead (see
+    :func:`predict_along`), which in a turn is metres closer to the truth.
+    """
 
     x: float
     y: float
@@ -137,13 +143,27 @@ class Opponent:
     speed: float
     length: float = 4.9
     width: float = 1.93
+    prediction: np.ndarray | None = None  # (>= horizon + 1, 4) x, y, phi, speed
 
     def forecast(self, horizon: int, dt: float) -> np.ndarray:
-        """(horizon + 1, 4) predicted x, y, phi, speed, driving straight at its speed."""
+        """(horizon + 1, 4) predicted x, y, phi, speed, one row per step of dt [s]."""
+        if self.prediction is not None and len(self.prediction) >= horizon + 1:
+            return np.asarray(self.prediction[:horizon + 1], dtype=float)
         t = np.arange(horizon + 1) * dt
         return np.column_stack([self.x + self.speed * t * np.cos(self.phi),
                                 self.y + self.speed * t * np.sin(self.phi),
                                 np.full_like(t, self.phi), np.full_like(t, self.speed)])
+
+
+def predict_along(line: Raceline, s: float, offset: float, speed: float, horizon: int,
+                  dt: float) -> np.ndarray:
+    """A car at raceline arc length s [m], ``offset`` to its left [m], predicted to keep
+    its speed [m/s] and its offset: (horizon + 1, 4) rows of x, y, phi, speed."""
+    ss = s + speed * dt * np.arange(horizon + 1)
+    pos = line.position(ss)
+    t = line.tangent(ss)
+    xy = pos + offset * np.column_stack([-t[:, 1], t[:, 0]])
+    return np.column_stack([xy, np.arctan2(t[:, 1], t[:, 0]), np.full(len(ss), speed)])
 
 
 @dataclass
@@ -159,6 +179,7 @@ class Plan:
     solve_s: float
     iterations: int
     cost: float
+    retried: bool = False  # the first attempt failed and the exact Hessian was tried
 
 
 _N_REF = 15  # rows of the local raceline model per stage
@@ -189,26 +210,36 @@ def _room(line: Raceline, track: Track, car: VehicleParams,
 
 @dataclass
 class _Problem:
-    """One NLP of the planner: the solver for a given number of opponents."""
+    """One NLP of the planner (for a given number of opponents) and its IPOPT solvers."""
 
     nlp: dict[str, ca.SX]
     options: dict[str, Any]
     ds_of: ca.Function  # (z, p) -> the projection steps ds_k of the plan
     n_opponents: int
+    hess_euler: ca.Function | None  # the Euler-curvature Hessian, or None for exact
     build_s: float = 0.0
-    _solvers: dict[bool, ca.Function] = field(default_factory=dict)
+    _solvers: dict[tuple[bool, bool], ca.Function] = field(default_factory=dict)
 
-    def solver(self, warm: bool) -> ca.Function:
-        """IPOPT tuned for warm starts, or with its defaults for a cold start (built once)."""
-        if warm not in self._solvers:
+    def solver(self, warm: bool, exact: bool = False) -> ca.Function:
+        """IPOPT tuned for warm starts or with its own strategy for a cold start, with
+        the planner's Hessian or the exact one (each built on first use)."""
+        exact = exact or self.hess_euler is None
+        key = (warm, exact)
+        if key not in self._solvers:
             t0 = time.perf_counter()
             options = dict(self.options)
             if not warm:
-                options["ipopt"] = {**options["ipopt"], **IPOPT_COLD}
-            self._solvers[warm] = ca.nlpsol(f"nmpc{self.n_opponents}", "ipopt", self.nlp,
-                                            options)
+                cold_iter = 3 * options["ipopt"]["max_iter"]
+                options["ipopt"] = {**options["ipopt"], **IPOPT_COLD, "max_iter": cold_iter}
+            if not exact:
+                options["hess_lag"] = self.hess_euler
+                if warm:  # it converges in a few iterations or cycles: hand over early
+                    options["ipopt"] = {**options["ipopt"], "max_iter": min(
+                        options["ipopt"]["max_iter"], EULER_MAX_ITER)}
+            self._solvers[key] = ca.nlpsol(f"nmpc{self.n_opponents}", "ipopt", self.nlp,
+                                           options)
             self.build_s += time.perf_counter() - t0
-        return self._solvers[warm]
+        return self._solvers[key]
 
 
 class Planner:
@@ -226,7 +257,7 @@ class Planner:
         self.options = opt = options or NMPCOptions()
         self.failures = 0
         self.solves = 0
-        self._previous: Plan | None = None
+        self.retries = 0
         N = opt.horizon
         room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
@@ -352,6 +383,7 @@ class Planner:
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
                  **IPOPT_TUNED, **opt.ipopt}
         nlp_options: dict[str, Any] = {"print_time": False, "ipopt": ipopt}
+        hess_euler = None
         if opt.hessian == "euler":
             # The Hessian of the Lagrangian with each RK4 step's curvature replaced by that
             # of one Euler step (the same to O(dt^2)): about a fifth of the exact Hessian's
@@ -359,11 +391,11 @@ class Planner:
             g_euler = ca.vertcat(X[:, 0] - x0, *path_rows, *euler_rows)
             lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
             hess = ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g_euler), z)[0])
-            nlp_options["hess_lag"] = ca.Function(
+            hess_euler = ca.Function(
                 "nlp_hess_l", [z, p, lam_f, lam_g], [hess],
                 ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         problem = _Problem({"x": z, "p": p, "f": J, "g": g}, nlp_options,
-                           ca.Function("ds_of", [z, p], [ca.vertcat(*s_proj)]), M)
+                           ca.Function("ds_of", [z, p], [ca.vertcat(*s_proj)]), M, hess_euler)
         problem.solver(warm=True)
         problem.build_s = time.perf_counter() - t0
         return problem
@@ -461,15 +493,28 @@ class Planner:
         if warm:
             kwargs = {"lam_x0": self._shifted_lam_x(self._lam_prev[0]),
                       "lam_g0": self._shifted_lam_g(self._lam_prev[1])}
-        solver = problem.solver(warm)
         t0 = time.perf_counter()
-        sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
-                             ubg=self.ubg, **kwargs)
-        elapsed = time.perf_counter() - t0
+        solver = problem.solver(warm)
+        sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg,
+                     **kwargs)
         stats = solver.stats()
-        self.solves += 1
         status = str(stats["return_status"])
         success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
+        retried = False
+        if not success and problem.hess_euler is not None:
+            # Near the tyres' limit the Euler curvature can make IPOPT cycle: try once
+            # more from the same start with the exact Hessian (counted in .retries and
+            # in the solve time).
+            self.retries += 1
+            retried = True
+            solver = problem.solver(warm, exact=True)
+            sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                         ubg=self.ubg, **kwargs)
+            stats = solver.stats()
+            status = str(stats["return_status"])
+            success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
+        elapsed = time.perf_counter() - t0
+        self.solves += 1
         z = np.asarray(sol["x"]).ravel()
         iterations = int(stats.get("iter_count", -1))
         if not success or not np.all(np.isfinite(z)):
@@ -478,12 +523,16 @@ class Planner:
             # Keep shifting the last good plan as the warm start; drop its multipliers.
             self._z_prev = fallback if self._z_prev is not None else None
             self._lam_prev = None
-            return self._plan(problem, fallback, p, s_guess, False, status, elapsed,
+            plan = self._plan(problem, fallback, p, s_guess, False, status, elapsed,
                               iterations, float("nan"))
-        self._z_prev = z
-        self._lam_prev = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
-        return self._plan(problem, z, p, s_guess, True, status, elapsed, iterations,
-                          float(sol["f"]))
+        else:
+            self._z_prev = z
+            self._lam_prev = (np.asarray(sol["lam_x"]).ravel(),
+                              np.asarray(sol["lam_g"]).ravel())
+            plan = self._plan(problem, z, p, s_guess, True, status, elapsed, iterations,
+                              float(sol["f"]))
+        plan.retried = retried
+        return plan
 
     def _plan(self, problem: _Problem, z: np.ndarray, p: np.ndarray, s_guess: np.ndarray,
               success: bool, status: str, elapsed: float, iterations: int,

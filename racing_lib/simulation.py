@@ -16,10 +16,14 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from racing_lib.nmpc import NMPCOptions, Planner
-from racing_lib.params import VehicleParams
+from racing_lib.costs import to_frame
+from racing_lib.drafting import drag_factor
+from racing_lib.nmpc import NMPCOptions, Opponent, Planner, predict_along
+from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
+from racing_lib.params import DraftingParams, VehicleParams
 from racing_lib.raceline import Raceline
 from racing_lib.track import Track
+from racing_lib.tracking import LineFollower
 from racing_lib.vehicle import model
 
 
@@ -33,6 +37,8 @@ class LapLog:
     s: np.ndarray  # (n + 1,) raceline arc length, unwrapped [m]
     solve_s: np.ndarray  # (n,)
     success: np.ndarray  # (n,) bool
+    retried: np.ndarray  # (n,) bool: the first attempt failed, the exact Hessian was tried
+    iterations: np.ndarray  # (n,) IPOPT iterations of the solve that made the plan
     statuses: list[str]
     lap_times: list[float]
     track_limit_violations: int
@@ -58,6 +64,7 @@ class LapLog:
             "track_limit_violations": self.track_limit_violations,
             "collisions": 0,
             "solver_failures": int((~self.success).sum()),
+            "solver_retries": int(self.retried.sum()),
             "solves": len(self.solve_s),
             "solve_ms_median": round(float(np.median(solve_ms)), 2),
             "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
@@ -66,14 +73,25 @@ class LapLog:
 
 def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: float | None = None,
                 heading_error: float = 0.0) -> np.ndarray:
-    """A state on (or beside) the raceline at arc length s [m]."""
+    """A state on (or beside) the raceline at arc length s [m], moving as the optimal lap
+    does there: its body velocities and yaw rate (scaled with ``speed`` if given), and
+    its body heading (the direction of travel less the body slip), plus
+    ``heading_error`` [rad]."""
     pos = line.position(s)
     t = line.tangent(s)
     normal = np.array([-t[1], t[0]])
-    heading = float(np.interp(s, line.s, line.heading)) + heading_error
-    v = float(line.speed_at(s)) if speed is None else speed
+    grid, at = np.r_[line.s, line.length], float(np.mod(s, line.length))
+
+    def on_line(values: np.ndarray) -> float:
+        return float(np.interp(at, grid, np.r_[values, values[0]]))
+
+    vx, vy, r = on_line(line.vx), on_line(line.vy), on_line(line.yaw_rate)
+    v_line = float(np.hypot(vx, vy))
+    scale = 1.0 if speed is None else speed / v_line
+    course = float(np.arctan2(t[1], t[0]))
+    heading = course - float(np.arctan2(vy, vx)) + heading_error
     x, y = pos + offset * normal
-    return np.array([x, y, heading, v, 0.0, 0.0])
+    return np.array([x, y, heading, scale * vx, scale * vy, scale * r])
 
 
 STARTS = ("raceline", "offset", "slow", "angle")
@@ -129,6 +147,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     max_time = max_time or laps * 3.0 * line.lap_time + 10.0
     steps = int(max_time / dt)
     states, inputs, s_log, solve_s, success, statuses = [x.copy()], [], [s_now], [], [], []
+    retried, iterations = [], []
     lap_times: list[float] = []
     lap_t0, violations, distance = 0.0, 0, 0.0
     u_prev = np.zeros(2)
@@ -156,6 +175,8 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         solve_s.append(plan.solve_s)
         success.append(plan.success)
         statuses.append(plan.status)
+        retried.append(plan.retried)
+        iterations.append(plan.iterations)
         x, u_prev = x_next, u
         t_now = (k + 1) * dt
         while len(lap_times) < int(np.floor(s_unwrapped / line.length)):
@@ -178,7 +199,259 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     return LapLog(t=np.arange(len(states)) * dt, states=np.array(states),
                   inputs=np.array(inputs), s=np.array(s_log), solve_s=np.array(solve_s),
                   success=np.array(success, dtype=bool), statuses=statuses,
+                  retried=np.array(retried, dtype=bool), iterations=np.array(iterations),
                   lap_times=lap_times, track_limit_violations=violations, distance=distance,
                   laps_completed=len(lap_times),
                   extra={"planner_build_s": planner.build_s,
                          "wall_s": time.perf_counter() - wall_t0})
+
+
+# ---------------------------------------------------------------------------------------
+# The multi-car race.
+
+
+@dataclass(frozen=True)
+class OpponentSpec:
+    """An opponent of the race: where it starts and how it drives.
+
+    Attributes:
+        gap: how far ahead of the ego car it starts, along the raceline [m].
+        speed_fraction: its target speed as a fraction of the raceline's [-].
+        offset: the line it follows, this far left of the raceline [m].
+        car: its parameters (default: the ego car's).
+    """
+
+    gap: float
+    speed_fraction: float = 0.9
+    offset: float = 0.0
+    car: VehicleParams | None = None
+
+
+def car_corners(state: Any, length: float, width: float) -> np.ndarray:
+    """(4, 2) corners of a car's rectangle, centred on its reference point [m]."""
+    x, y, phi = float(state[0]), float(state[1]), float(state[2])
+    c, s = np.cos(phi), np.sin(phi)
+    half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * (0.5 * length, 0.5 * width)
+    return np.column_stack([x + c * half[:, 0] - s * half[:, 1],
+                            y + s * half[:, 0] + c * half[:, 1]])
+
+
+def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two convex quadrilaterals ((4, 2) corners each) overlap? Separating axes."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for ex, ey in edges:
+            axis = np.array([-ey, ex])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def tow_factor(follower: np.ndarray, leaders: list[np.ndarray], length: float,
+               drafting: DraftingParams) -> float:
+    """alpha_cd of a car from the cars around it: the strongest tow of any car ahead.
+
+    dx is the gap from the leader's rear to the follower's nose along the leader's
+    heading (centre distance less one car length), dy the offset from its axis.
+    """
+    best = 1.0
+    v = float(np.hypot(follower[3], follower[4]))
+    for lead in leaders:
+        ex, ey = to_frame(follower[0], follower[1], lead[0], lead[1], lead[2])
+        if ex >= 0.0:
+            continue  # not behind this car
+        best = min(best, float(drag_factor(-ex - length, ey, v, drafting)))
+    return best
+
+
+@dataclass
+class RaceLog:
+    """What a race recorded. Car 0 is the ego car; rows are control steps."""
+
+    t: np.ndarray
+    states: np.ndarray  # (cars, n + 1, 6)
+    s: np.ndarray  # (cars, n + 1) unwrapped raceline arc length [m]
+    inputs: np.ndarray  # (cars, n, 2)
+    alpha_cd: np.ndarray  # (cars, n) the drafting factor each car felt
+    solve_s: np.ndarray  # (n,) the ego planner's solve times (all candidates)
+    success: np.ndarray  # (n,) the applied plan converged
+    retried: np.ndarray  # (n,)
+    directions: list[str]  # Algorithm 1's choice per step
+    lap_times: list[list[float]]  # per car
+    collisions: int
+    track_limit_violations: int  # ego car
+    overtakes: int  # the ego car moved ahead of an opponent
+    passed_by: int  # an opponent moved ahead of the ego car
+    wall_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def final_positions(self) -> list[int]:
+        """Race position of each car at the end (1 = leading); index 0 is the ego car."""
+        order = np.argsort(-self.s[:, -1], kind="stable")
+        positions = np.empty(len(order), dtype=int)
+        positions[order] = np.arange(1, len(order) + 1)
+        return positions.tolist()
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time per second of computing (> 1: faster than real time)."""
+        return float(self.t[-1] / self.wall_s) if self.wall_s > 0 else float("inf")
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON fields of ``racing-lib race``."""
+        solve_ms = 1e3 * self.solve_s
+        return {
+            "lap_times_s": [[round(t, 3) for t in laps] for laps in self.lap_times],
+            "final_positions": self.final_positions,
+            "overtakes": self.overtakes,
+            "passed_by": self.passed_by,
+            "collisions": self.collisions,
+            "track_limit_violations": self.track_limit_violations,
+            "solver_failures": int((~self.success).sum()),
+            "solver_retries": int(self.retried.sum()),
+            "solves": len(self.solve_s),
+            "solve_ms_median": round(float(np.median(solve_ms)), 2),
+            "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
+            "realtime_factor": round(self.realtime_factor, 2),
+            "side_switches": int(self.extra.get("side_switches", 0)),
+        }
+
+
+def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[OpponentSpec],
+         laps: int = 1, options: NMPCOptions | None = None,
+         overtaking: OvertakingOptions | None = None, drafting: bool = True,
+         drafting_params: DraftingParams | None = None, start_s: float = 0.0,
+         plant_substeps: int = 2, max_time: float | None = None,
+         progress: bool = False) -> RaceLog:
+    """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
+
+    Every car is the same model (each with its own parameters), integrated with
+    ``plant_substeps`` RK4 steps per control step; with ``drafting`` each feels the tow
+    of the car ahead (:func:`tow_factor`), and the ego planner is told the tow it will
+    feel along its plan. The race ends when the ego car has done ``laps`` laps.
+    Collisions are counted as new overlaps of the cars' rectangles.
+    """
+    options = options or NMPCOptions()
+    drafting_params = drafting_params or DraftingParams()
+    wall_t0 = time.perf_counter()
+    dt, N = options.dt, options.horizon
+    planner = OvertakingPlanner(line, track, car, options, overtaking)
+    cars = [car] + [spec.car or car for spec in opponents]
+    plants = [model(c).step_function(dt, plant_substeps) for c in cars]
+    drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
+                        for i, spec in enumerate(opponents)]
+    x = [start_state(line, start_s)]
+    s_now = [start_s]
+    for spec in opponents:
+        s_i = start_s + spec.gap
+        x.append(start_state(line, s_i, offset=spec.offset,
+                             speed=spec.speed_fraction * float(line.speed_at(s_i))))
+        s_now.append(s_i)
+    n_cars = len(cars)
+    steps = int((max_time or laps * 2.5 * line.lap_time + 10.0) / dt)
+    states = [[xi.copy()] for xi in x]
+    s_log = [[si] for si in s_now]
+    inputs: list[list[np.ndarray]] = [[] for _ in cars]
+    tows: list[list[float]] = [[] for _ in cars]
+    solve_s, success, retried, directions = [], [], [], []
+    lap_times: list[list[float]] = [[] for _ in cars]
+    lap_t0 = [0.0] * n_cars
+    u_prev = [np.zeros(2) for _ in cars]
+    overlapping: set[tuple[int, int]] = set()
+    collisions = violations = overtakes = passed_by = 0
+    half = 0.5 * car.width
+    ahead = [s_now[0] > s_now[i] for i in range(n_cars)]
+    bar = tqdm(total=round(laps * line.length), desc="race", unit="m", disable=not progress,
+               leave=False)
+    bar_at = 0
+    for k in range(steps):
+        # The ego car: what it sees, the tow it will feel, Algorithm 1.
+        seen = []
+        for i in range(1, n_cars):
+            xi = x[i]
+            n_i = float(line.lateral_error(xi[0], xi[1], s_now[i]))
+            v_i = float(np.hypot(xi[3], xi[4]))
+            seen.append(Opponent(xi[0], xi[1], xi[2], v_i, cars[i].length, cars[i].width,
+                                 predict_along(line, s_now[i], n_i, v_i, N, dt)))
+        alpha_plan = None
+        if drafting and planner.main._z_prev is not None and seen:
+            planned = planner.main._shifted(planner.main._z_prev, x[0])
+            X = planned[:planner.main._n_x].reshape(N + 1, -1)
+            forecasts = [o.forecast(N, dt) for o in seen]
+            alpha_plan = np.array([tow_factor(X[j], [f[j] for f in forecasts], car.length,
+                                              drafting_params) for j in range(N)])
+        t0 = time.perf_counter()
+        decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
+                                alpha_cd=alpha_plan)
+        solve_s.append(time.perf_counter() - t0)
+        plan = decision.plan
+        success.append(plan.success)
+        retried.append(plan.retried)
+        directions.append(decision.direction)
+        u = [plan.u if plan.success or k > 0 else np.zeros(2)]
+        for i in range(1, n_cars):
+            u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
+                                        float(u_prev[i][0]), dt))
+        # Physics: everyone moves, with the tow of the car ahead.
+        x_next = []
+        for i in range(n_cars):
+            others = [x[j] for j in range(n_cars) if j != i]
+            a_cd = tow_factor(x[i], others, cars[i].length, drafting_params) if drafting else 1.0
+            tows[i].append(a_cd)
+            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd)).ravel())
+            inputs[i].append(u[i])
+        for i in range(n_cars):
+            s_now[i] = float(line.project(x_next[i][0], x_next[i][1], iterations=4,
+                                          s_guess=s_now[i] + x[i][3] * dt))
+            states[i].append(x_next[i])
+            s_log[i].append(s_now[i])
+        x, u_prev = x_next, u
+        # Bookkeeping: track limits (ego), collisions, order changes, laps.
+        s_t, n = track.project(x[0][0], x[0][1])
+        pt = track.interpolate(s_t)
+        if n > pt.w_left - half + 1e-6 or -n > pt.w_right - half + 1e-6:
+            violations += 1
+        corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
+        for i in range(n_cars):
+            for j in range(i + 1, n_cars):
+                hit = rectangles_overlap(corners[i], corners[j])
+                if hit and (i, j) not in overlapping:
+                    collisions += 1
+                    overlapping.add((i, j))
+                elif not hit:
+                    overlapping.discard((i, j))
+        for i in range(1, n_cars):
+            now_ahead = s_now[0] > s_now[i]
+            if now_ahead and not ahead[i]:
+                overtakes += 1
+            elif ahead[i] and not now_ahead:
+                passed_by += 1
+            ahead[i] = now_ahead
+        t_now = (k + 1) * dt
+        for i in range(n_cars):
+            start = s_log[i][0]
+            while len(lap_times[i]) < int(np.floor((s_now[i] - start) / line.length)):
+                target = start + (len(lap_times[i]) + 1) * line.length
+                frac = (target - s_log[i][-2]) / max(s_log[i][-1] - s_log[i][-2], 1e-9)
+                t_cross = t_now - dt + frac * dt
+                lap_times[i].append(t_cross - lap_t0[i])
+                lap_t0[i] = t_cross
+        travelled = min(round(s_now[0] - start_s), bar.total)
+        if travelled > bar_at:
+            bar.update(travelled - bar_at)
+            bar_at = travelled
+            bar.set_postfix(laps=len(lap_times[0]), overtakes=overtakes, refresh=False)
+        if len(lap_times[0]) >= laps or not np.all(np.isfinite(x[0])):
+            break
+    bar.close()
+    planner.close()
+    return RaceLog(t=np.arange(len(states[0])) * dt, states=np.array(states),
+                   s=np.array(s_log), inputs=np.array(inputs), alpha_cd=np.array(tows),
+                   solve_s=np.array(solve_s), success=np.array(success, dtype=bool),
+                   retried=np.array(retried, dtype=bool), directions=directions,
+                   lap_times=lap_times, collisions=collisions,
+                   track_limit_violations=violations, overtakes=overtakes,
+                   passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
+                   extra={"side_switches": planner.switches})
