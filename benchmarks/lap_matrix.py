@@ -55,7 +55,7 @@ def main() -> None:
         print(json.dumps(rows, indent=1))
         return
     head = (f"{'track':<6} {'cost':<10} {'start':<8} {'lap [s]':>8} {'line [s]':>8} "
-            f"{'dist [m]':>8} {'viol':>4} {"fail":>4} {"retry":>5} {"max|n| [m]":>10} "
+            f"{'dist [m]':>8} {'viol':>4} {'fail':>4} {'retry':>5} {'max|n| [m]':>10} "
             f"{'median [ms]':>11} {'p95 [ms]':>8}")
     print(head)
     for r in rows:
