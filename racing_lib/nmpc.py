@@ -252,7 +252,9 @@ class Planner:
     """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
-                 options: NMPCOptions | None = None):
+                 options: NMPCOptions | None = None, share: Planner | None = None):
+        """``share``: another planner of the same configuration whose NLPs this one uses
+        (each planner keeps its own warm start; e.g. Algorithm 1's two candidates)."""
         self.line, self.track, self.car = line, track, car
         self.options = opt = options or NMPCOptions()
         self.failures = 0
@@ -275,7 +277,11 @@ class Planner:
                          np.tile([-car.delta_max, -1.0], N), np.zeros(2 * (N + 1))]
         self.ubx = np.r_[np.tile([1e6, 1e6, 1e6, 150.0, big, big], N + 1),
                          np.tile([car.delta_max, 1.0], N), np.full(2 * (N + 1), np.inf)]
-        self._problems: dict[int, _Problem] = {}
+        if share is not None and (share.options != opt or share.line is not line
+                                  or share.car != car):
+            raise ValueError("a planner can share the NLPs of one with the same raceline, "
+                             "car and options only")
+        self._problems: dict[int, _Problem] = {} if share is None else share._problems
         self._problem(0)
         self._z_prev: np.ndarray | None = None
         self._lam_prev: tuple[np.ndarray, np.ndarray] | None = None
@@ -284,6 +290,14 @@ class Planner:
     def build_s(self) -> float:
         """Seconds spent building the NLPs so far."""
         return sum(p.build_s for p in self._problems.values())
+
+    def build_all(self) -> float:
+        """Build the warm-start NLP for every opponent count now (not at first use);
+        returns the seconds it took."""
+        t0 = time.perf_counter()
+        for m in range(self.options.max_opponents + 1):
+            self._problem(m).solver(warm=True)
+        return time.perf_counter() - t0
 
     def _problem(self, n_opponents: int) -> _Problem:
         if n_opponents not in self._problems:

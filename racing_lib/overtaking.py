@@ -187,7 +187,8 @@ class OvertakingPlanner:
 
     def _candidate_planner(self, side: str) -> Planner:
         if side not in self._candidates:
-            self._candidates[side] = Planner(self.line, self.track, self.car, self.options)
+            self._candidates[side] = Planner(self.line, self.track, self.car, self.options,
+                                             share=self.main)
         return self._candidates[side]
 
     def _solve_sides(self, sides: tuple[str, ...], args: dict[str, tuple[Any, ...]]

@@ -335,9 +335,12 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
-    wall_t0 = time.perf_counter()
     dt, N = options.dt, options.horizon
+    build_t0 = time.perf_counter()
     planner = OvertakingPlanner(line, track, car, options, overtaking)
+    planner.main.build_all()
+    build_s = time.perf_counter() - build_t0
+    wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
     cars = [car] + [spec.car or car for spec in opponents]
     plants = [model(c).step_function(dt, plant_substeps) for c in cars]
     drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
@@ -454,4 +457,4 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    lap_times=lap_times, collisions=collisions,
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
-                   extra={"side_switches": planner.switches})
+                   extra={"side_switches": planner.switches, "planner_build_s": build_s})

@@ -1,0 +1,117 @@
+"""The multi-car pieces: car rectangles, the tow between cars, the opponents' driver,
+Algorithm 1's memory, and a short race on a small oval."""
+
+import numpy as np
+import pytest
+from shapes import oval
+
+from racing_lib.drafting import drag_factor
+from racing_lib.nmpc import NMPCOptions, Opponent, predict_along
+from racing_lib.overtaking import SIDES, OvertakingPlanner, pursuit_trajectory
+from racing_lib.params import DraftingParams, av21
+from racing_lib.raceline import optimise
+from racing_lib.simulation import (
+    OpponentSpec,
+    car_corners,
+    race,
+    rectangles_overlap,
+    start_state,
+    tow_factor,
+)
+from racing_lib.tracking import LineFollower
+from racing_lib.vehicle import model
+
+CAR = av21()
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    import os
+
+    os.environ["RACING_LIB_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    track = oval()
+    return track, optimise(track, CAR, "mincurv")
+
+
+def test_cars_side_by_side_touch_only_when_closer_than_their_width():
+    a = car_corners([0.0, 0.0, 0.0], 4.9, 1.93)
+    assert not rectangles_overlap(a, car_corners([0.0, 2.0, 0.0], 4.9, 1.93))
+    assert rectangles_overlap(a, car_corners([0.0, 1.9, 0.0], 4.9, 1.93))
+    # Nose to tail: 4.9 m apart just touch; a car turned by 90 deg is 2.45 + 0.965 long.
+    assert not rectangles_overlap(a, car_corners([5.0, 0.0, 0.0], 4.9, 1.93))
+    assert rectangles_overlap(a, car_corners([3.3, 0.0, np.pi / 2], 4.9, 1.93))
+    assert not rectangles_overlap(a, car_corners([3.5, 0.0, np.pi / 2], 4.9, 1.93))
+
+
+def test_the_tow_comes_from_the_car_ahead_with_the_bumper_gap():
+    p = DraftingParams()
+    leader = np.array([100.0, 0.0, 0.0, 80.0, 0.0, 0.0])
+    follower = np.array([100.0 - 4.9 - 10.0, 1.0, 0.0, 80.0, 0.0, 0.0])
+    expected = float(drag_factor(10.0, 1.0, 80.0, p))
+    assert tow_factor(follower, [leader], 4.9, p) == pytest.approx(expected)
+    assert expected < 0.95  # 0.93: k_c 0.805 + 0.03 + 0.0825, scaled by v / v_max
+    assert tow_factor(leader, [follower], 4.9, p) == 1.0  # no tow for the car in front
+
+
+def test_the_line_follower_drives_a_clean_lap_at_its_fraction_of_the_speed(setup):
+    track, line = setup
+    driver = LineFollower(line, CAR, offset=1.0, speed_fraction=0.8)
+    step = model(CAR).step_function(0.04, 2)
+    x = start_state(line, 0.0, offset=1.0, speed=0.8 * float(line.speed_at(0.0)))
+    s, delta, offsets, speeds = 0.0, 0.0, [], []
+    for _ in range(int(1.2 * line.lap_time / 0.8 / 0.04)):
+        u = driver.control(x, s % line.length, delta, 0.04)
+        delta = u[0]
+        x = np.asarray(step(x, u, 1.0)).ravel()
+        s = float(line.project(x[0], x[1], iterations=4, s_guess=s + x[3] * 0.04))
+        offsets.append(float(line.lateral_error(x[0], x[1], s)))
+        speeds.append(float(np.hypot(x[3], x[4])) / float(line.speed_at(s)))
+        assert track.contains(x[0], x[1])
+    assert s > line.length  # a whole lap
+    assert np.median(offsets) == pytest.approx(1.0, abs=0.5)
+    assert np.median(speeds) == pytest.approx(0.8, abs=0.05)
+
+
+def test_pursuit_candidates_go_either_side_of_the_target(setup):
+    track, line = setup
+    options = NMPCOptions(max_opponents=1)
+    x0 = start_state(line, 0.0, speed=30.0)
+    ahead = start_state(line, 25.0, speed=20.0)
+    target = Opponent(ahead[0], ahead[1], ahead[2], 20.0)
+    ends = {}
+    for side in SIDES:
+        z = pursuit_trajectory(x0, np.zeros(2), target, side, 3.9, line, CAR, options, 0.0)
+        X = z[:6 * 26].reshape(26, 6)
+        ends[side] = float(line.lateral_error(X[-1, 0], X[-1, 1], 30.0 * 1.0))
+    assert ends["left"] > 1.0 > -1.0 > ends["right"]
+
+
+def test_algorithm_1_stores_the_side_and_reuses_it_for_the_same_target(setup):
+    track, line = setup
+    planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    x0 = start_state(line, 0.0, speed=30.0)
+    first = planner.step(x0, 0.0, np.zeros(2), [])
+    assert first.direction == "straight" and first.target is None
+    ahead = start_state(line, 20.0, speed=18.0)
+    slow = Opponent(ahead[0], ahead[1], ahead[2], 18.0,
+                    prediction=predict_along(line, 20.0, 0.0, 18.0, 25, 0.04))
+    decided = planner.step(x0, 0.0, first.plan.u, [slow], ids=[7])
+    assert decided.direction in SIDES and not decided.reused
+    assert set(decided.candidates) == set(SIDES)
+    again = planner.step(x0, 0.0, decided.plan.u, [slow], ids=[7])
+    assert again.reused and again.direction == decided.direction
+    assert planner.memory == {7: decided.direction}
+
+
+def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
+    track, line = setup
+    log = race(line, track, CAR, [OpponentSpec(gap=30.0, speed_fraction=0.75)], laps=1,
+               options=NMPCOptions(max_opponents=1), max_time=8.0)
+    summary = log.summary()
+    assert summary["collisions"] == 0 and summary["track_limit_violations"] == 0
+    assert sorted(summary["final_positions"]) == [1, 2]
+    assert log.states.shape[0] == 2 and log.alpha_cd.shape == (2, len(log.solve_s))
+    assert summary["solves"] == 200
+    for key in ("lap_times_s", "overtakes", "solver_failures", "solve_ms_median",
+                "solve_ms_p95", "realtime_factor"):
+        assert key in summary
