@@ -59,3 +59,30 @@ def test_raceline_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch)
         assert key in result
     assert result["lap_time_s"] < result["centreline_lap_time_s"]
     assert out_csv.is_file() and "minimum-curvature" in err  # progress on stderr
+
+
+def test_lap_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
+    from shapes import oval
+
+    from racing_lib.cli import STARTS
+    from racing_lib.simulation import STARTS as LIBRARY_STARTS
+
+    assert STARTS == LIBRARY_STARTS
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    track_csv = tmp_path / "oval.csv"
+    oval().to_csv(track_csv)
+    status, out, err = run(capsys, "lap", "--track", str(track_csv), "--cost", "contouring",
+                           "--start", "offset", "--raceline", "mincurv", "--json")
+    assert status == 0, err
+    result = json.loads(out)
+    for key in ("lap_time_s", "lap_times_s", "distance_m", "track_limit_violations",
+                "collisions", "solver_failures", "solves", "solve_ms_median", "solve_ms_p95"):
+        assert key in result
+    assert len(result["lap_times_s"]) == 1 and result["track_limit_violations"] == 0
+    assert result["distance_m"] > 0.9 * oval().length
+    assert "NMPC" in err  # the progress bar on stderr
+
+
+def test_lap_refuses_zero_laps(capsys):
+    status, out, err = run(capsys, "lap", "--track", "ims", "--laps", "0")
+    assert status == 2 and out == "" and "--laps" in err
