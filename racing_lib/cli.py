@@ -22,7 +22,6 @@ STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
 
 # Subcommands of DESIGN.md that later issues implement: name -> what is missing.
 NOT_YET = {
-    "race": "overtaking and the multi-car race (issue 5)",
     "bench": "the real-time solver benchmark (issue 6)",
 }
 
@@ -113,6 +112,36 @@ def cmd_lap(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
+    """The ego car against seeded opponents; a progress bar on stderr."""
+    from racing_lib.costs import CostWeights
+    from racing_lib.nmpc import NMPCOptions
+    from racing_lib.params import av21
+    from racing_lib.raceline import optimise
+    from racing_lib.simulation import race, seeded_opponents
+
+    if args.laps < 1:
+        raise CliError(f"--laps must be at least 1, got {args.laps}")
+    if not 0 <= args.opponents <= 5:
+        raise CliError(f"--opponents must be between 0 and 5, got {args.opponents}")
+    track = _load_track(args.track)
+    car = av21()
+    line = optimise(track, car, progress=True)
+    weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
+    options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3))
+    log = race(line, track, car, seeded_opponents(args.opponents, args.seed), laps=args.laps,
+               options=options, progress=True)
+    result = {"track": track.name, "laps": args.laps, "opponents": args.opponents,
+              "seed": args.seed, "drafting_cost": not args.no_drafting_cost, **log.summary()}
+    if args.animate:
+        from racing_lib.plotting import race_html
+
+        with open(args.animate, "w", encoding="utf-8") as out:
+            out.write(race_html(log, track, title=f"{track.name}: {args.laps} laps"))
+        result["animation"] = args.animate
+    return result
+
+
 def _not_yet(name: str) -> Callable[[argparse.Namespace], dict[str, Any]]:
     def command(_args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"'racing-lib {name}' is not available yet: it needs {NOT_YET[name]}")
@@ -156,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--raceline", choices=("mintime", "mincurv"), default="mintime",
                    help="the reference line")
 
-    p = add("race", "race against opponents", _not_yet("race"))
+    p = add("race", "race against opponents", cmd_race)
     p.add_argument("--track", required=True, metavar="NAME|FILE")
     p.add_argument("--laps", type=int, required=True)
     p.add_argument("--opponents", type=int, required=True)

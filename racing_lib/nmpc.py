@@ -296,7 +296,8 @@ class Planner:
         returns the seconds it took."""
         t0 = time.perf_counter()
         for m in range(self.options.max_opponents + 1):
-            self._problem(m).solver(warm=True)
+            for warm in (True, False):
+                self._problem(m).solver(warm)
         return time.perf_counter() - t0
 
     def _problem(self, n_opponents: int) -> _Problem:
@@ -465,11 +466,12 @@ class Planner:
     def _s_guess(self, z: np.ndarray, s0: float) -> np.ndarray:
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES)
-        s = np.empty(N + 1)
+        # Start every stage from the distance driven along the plan (never a jump to
+        # another part of the track), then Newton steps on all stages at once.
+        driven = np.r_[0.0, np.cumsum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))]
+        s = np.asarray(self.line.project(X[:, 0], X[:, 1], iterations=4, s_guess=s0 + driven),
+                       dtype=float)
         s[0] = s0
-        for k in range(1, N + 1):  # each from the one before, so the chain never jumps
-            s[k] = float(self.line.project(X[k, 0], X[k, 1], iterations=4,
-                                           s_guess=s[k - 1]))
         return s
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),

@@ -135,3 +135,121 @@ def speed_line(ax: Any, x: Sequence[float], y: Sequence[float], speed_mps: Seque
     if colorbar:
         ax.figure.colorbar(lines, ax=ax, label=LABELS["v_kmh"], shrink=0.8)
     return lines
+
+
+def draw_car(ax: Any, state: Sequence[float], length: float = 4.9, width: float = 1.93, *,
+             color: str = COLORS["ego"], scale: float = 1.0, **kwargs: Any) -> Any:
+    """A car as a filled rectangle at its pose (x, y, phi), ``scale`` times its size."""
+    x, y, phi = (float(v) for v in state[:3])
+    c, s = np.cos(phi), np.sin(phi)
+    half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * (0.5 * length * scale,
+                                                              0.5 * width * scale)
+    corners = np.column_stack([x + c * half[:, 0] - s * half[:, 1],
+                               y + s * half[:, 0] + c * half[:, 1]])
+    patch = mpl.patches.Polygon(corners, closed=True, color=color, **kwargs)
+    ax.add_patch(patch)
+    return patch
+
+
+def race_html(log: Any, track: Any, *, title: str = "race", every: float = 0.2,
+              car_scale: float = 3.0, lengths: Sequence[float] | None = None) -> str:
+    """A self-contained HTML page (SVG and a few lines of JavaScript, nothing loaded from
+    the network) that plays a :class:`racing_lib.simulation.RaceLog`: play / pause, a time
+    slider, playback speed and a view that follows the ego car.
+
+    Args:
+        log: the race.
+        track: its track (for the boundaries).
+        title: shown above the player.
+        every: seconds of race time per frame.
+        car_scale: cars are drawn this many times their size in the whole-track view
+            (true size when following the ego car).
+        lengths: each car's length [m] (default 4.9 m for all).
+    """
+    import json
+
+    dt = float(log.t[1] - log.t[0]) if len(log.t) > 1 else 0.04
+    stride = max(1, int(round(every / dt)))
+    frames = log.states[:, ::stride, :3]
+    lap_of_ego = np.floor((log.s[0, ::stride] - log.s[0, 0]) / _line_length(log, track))
+    edges = [np.vstack([e, e[:1]]) for e in (track.left_boundary, track.right_boundary)]
+    lo = np.min([e.min(axis=0) for e in edges], axis=0) - 20.0
+    hi = np.max([e.max(axis=0) for e in edges], axis=0) + 20.0
+    colors = [COLORS["ego"]] + [c for c in CYCLE if c != COLORS["ego"]]
+    data = {
+        "t": np.round(log.t[::stride], 2).tolist(),
+        "lap": lap_of_ego.astype(int).tolist(),
+        "cars": [{"x": np.round(f[:, 0], 2).tolist(), "y": np.round(-f[:, 1], 2).tolist(),
+                  "phi": np.round(-f[:, 2], 3).tolist(), "color": colors[i % len(colors)],
+                  "length": float(lengths[i]) if lengths else 4.9,
+                  "label": "ego" if i == 0 else f"car {i}"}
+                 for i, f in enumerate(frames)],
+        "box": [float(lo[0]), float(-hi[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1])],
+        "scale": float(car_scale),
+    }
+    paths = "".join(
+        '<polyline fill="none" stroke="#222" stroke-width="1.2" '
+        'vector-effect="non-scaling-stroke" points="'
+        + " ".join(f"{x:.1f},{-y:.1f}" for x, y in e) + '"/>' for e in edges)
+    import hashlib
+
+    uid = "race" + hashlib.sha1(f"{title}{len(log.t)}".encode()).hexdigest()[:8]
+    return f"""<div id="{uid}" class="racing-lib-race" style="font:13px sans-serif;max-width:760px">
+<div><b>{title}</b> <span class="clock"></span></div>
+<svg viewBox="{' '.join(f'{v:.1f}' for v in data['box'])}" style="width:100%;height:auto;
+background:#fafafa;border:1px solid #ccc">{paths}<g class="cars"></g></svg>
+<div><button class="play" type="button">play</button>
+<input class="time" type="range" min="0" max="{len(data['t']) - 1}" value="0" style="width:55%">
+<select class="speed"><option value="1">1x</option><option value="4" selected>4x</option>
+<option value="16">16x</option></select>
+<label><input class="follow" type="checkbox"> follow the ego car</label></div>
+<script>
+(function() {{
+  const root = document.getElementById("{uid}");
+  const d = {json.dumps(data, separators=(",", ":"))};
+  const svg = root.querySelector("svg"), g = root.querySelector(".cars");
+  const slider = root.querySelector(".time"), clock = root.querySelector(".clock");
+  const follow = root.querySelector(".follow"), speed = root.querySelector(".speed");
+  const ns = "http://www.w3.org/2000/svg";
+  const shapes = d.cars.map(c => {{
+    const p = document.createElementNS(ns, "polygon");
+    p.setAttribute("fill", c.color); p.setAttribute("stroke", "#000");
+    p.setAttribute("stroke-width", "0.3"); g.appendChild(p); return p; }});
+  function draw(k) {{
+    const zoom = follow.checked, s = zoom ? 1 : d.scale;
+    d.cars.forEach((c, i) => {{
+      const x = c.x[k], y = c.y[k], a = c.phi[k], ca = Math.cos(a), sa = Math.sin(a);
+      const hl = 0.5 * c.length * s, hw = 0.5 * 1.93 * s;
+      const pts = [[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]].map(
+        ([u, v]) => (x + ca * u - sa * v).toFixed(2) + "," + (y + sa * u + ca * v).toFixed(2));
+      shapes[i].setAttribute("points", pts.join(" "));
+    }});
+    if (zoom) {{
+      const e = d.cars[0];
+      svg.setAttribute("viewBox", (e.x[k] - 60) + " " + (e.y[k] - 40) + " 120 80");
+    }} else {{ svg.setAttribute("viewBox", d.box.join(" ")); }}
+    clock.textContent = "t = " + d.t[k].toFixed(1) + " s, ego lap " + (d.lap[k] + 1);
+    slider.value = k;
+  }}
+  let timer = null;
+  function stop() {{ clearInterval(timer); timer = null;
+    root.querySelector(".play").textContent = "play"; }}
+  root.querySelector(".play").addEventListener("click", () => {{
+    if (timer) {{ stop(); return; }}
+    root.querySelector(".play").textContent = "pause";
+    const step = (d.t[1] - d.t[0]) * 1000;
+    timer = setInterval(() => {{
+      const k = Number(slider.value) + 1;
+      if (k >= d.t.length) {{ stop(); return; }}
+      draw(k); }}, step / Number(speed.value));
+  }});
+  slider.addEventListener("input", () => draw(Number(slider.value)));
+  follow.addEventListener("change", () => draw(Number(slider.value)));
+  draw(0);
+}})();
+</script></div>"""
+
+
+def _line_length(log: Any, track: Any) -> float:
+    """The lap length the log's arc lengths wrap at (stored by the race, else the track's)."""
+    return float(log.extra.get("line_length", track.length))

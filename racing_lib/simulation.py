@@ -457,4 +457,21 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    lap_times=lap_times, collisions=collisions,
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
-                   extra={"side_switches": planner.switches, "planner_build_s": build_s})
+                   extra={"side_switches": planner.switches, "planner_build_s": build_s,
+                          "line_length": line.length})
+
+
+def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,
+                     spacing: float = 45.0) -> list[OpponentSpec]:
+    """``count`` opponents spread out ahead, each slower than the raceline: reproducible
+    from ``seed``. Gaps grow by about ``spacing`` [m]; speed fractions are drawn from
+    0.80 to 0.92 and offsets from -1.5 to 1.5 m."""
+    if count < 0:
+        raise ValueError(f"the number of opponents must be >= 0, got {count}")
+    rng = np.random.default_rng(seed)
+    specs = []
+    for i in range(count):
+        gap = first_gap + i * spacing + float(rng.uniform(-5.0, 5.0))
+        specs.append(OpponentSpec(gap=gap, speed_fraction=float(rng.uniform(0.80, 0.92)),
+                                  offset=float(rng.uniform(-1.5, 1.5))))
+    return specs
