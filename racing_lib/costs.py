@@ -127,6 +127,26 @@ def drafting_cost(dx: Any, dy: Any, w: CostWeights) -> Any:
 SMOOTH_SLIP = 0.005  # rad, smoothing of the corner of max(|alpha| - alpha_safe, 0)
 
 
+def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
+             ego_width: float) -> Any:
+    """A wall around an opponent (ours, not the paper's): squared depth into an ellipse.
+
+    Eq. 7 scales the avoidance by the relative speed, so two cars side by side at the
+    same speed cost nothing and may touch. This term does not fade: with (dx, dy) the
+    ego car's centre in the opponent's frame it is
+
+        max(1 - (dx / a)^2 - (dy / b)^2, 0)^2,  a = (l + l_e) / sqrt(2), b = (w + w_e) / sqrt(2)
+
+    (the ellipse through the corners of the two cars' combined rectangle), with the
+    corner rounded over 0.01. It is 0 outside, 1 at the opponent's centre.
+    """
+    op = ops_for(dx, dy)
+    a = (length + ego_length) / 2**0.5
+    b = (width + ego_width) / 2**0.5
+    z = 1 - (dx / a) ** 2 - (dy / b) ** 2
+    return (0.5 * (z + op.sqrt(z**2 + 1e-4))) ** 2
+
+
 def slip_cost(alpha_F: Any, alpha_R: Any, w: CostWeights) -> Any:
     """C_st of Eq. 9: squared excess of |alpha_F|, |alpha_R| over alpha_safe [rad^2].
 

@@ -98,6 +98,8 @@ class NMPCOptions:
         hessian: "euler" (each RK4 step's curvature from one Euler step: a fifth of the
             cost, the same solution) or "exact".
         edge_margin: room kept between the car's edge and the track's [m].
+        keep_out_weight: weight of :func:`racing_lib.costs.keep_out` per opponent [1/s],
+            the wall that Eq. 7 lacks at equal speeds (0 for the paper's cost alone).
     """
 
     horizon: int = 25
@@ -115,6 +117,7 @@ class NMPCOptions:
     ipopt: dict[str, Any] = field(default_factory=dict)
     hessian: str = "euler"
     edge_margin: float = 0.2
+    keep_out_weight: float = 1e4
 
     def __post_init__(self) -> None:
         if self.cost not in COSTS:
@@ -381,6 +384,8 @@ class Planner:
                     J += w.k_ot * costs.opponent_cost(dx, dy, v_rel, length, width, w) * opt.dt
                 dx, dy = costs.to_frame(px, py, ox, oy, ophi)
                 J += w.k_dt * costs.drafting_cost(dx, dy, w) * opt.dt
+                J += opt.keep_out_weight * costs.keep_out(dx, dy, length, width, car.length,
+                                                          car.width) * opt.dt
         for k in range(N):
             uk = U[:, k]
             du = uk - (u_prev if k == 0 else U[:, k - 1])

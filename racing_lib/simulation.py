@@ -10,6 +10,7 @@ violations (a car centre further than half a car width inside from an edge count
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -324,14 +325,16 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
          overtaking: OvertakingOptions | None = None, drafting: bool = True,
          drafting_params: DraftingParams | None = None, start_s: float = 0.0,
          plant_substeps: int = 2, max_time: float | None = None,
-         progress: bool = False) -> RaceLog:
+         progress: bool = False,
+         stop: Callable[[list[float]], bool] | None = None) -> RaceLog:
     """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
 
     Every car is the same model (each with its own parameters), integrated with
     ``plant_substeps`` RK4 steps per control step; with ``drafting`` each feels the tow
     of the car ahead (:func:`tow_factor`), and the ego planner is told the tow it will
     feel along its plan. The race ends when the ego car has done ``laps`` laps.
-    Collisions are counted as new overlaps of the cars' rectangles.
+    Collisions are counted as new overlaps of the cars' rectangles. ``stop`` ends the
+    race early when it returns True for the cars' unwrapped arc lengths.
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
@@ -448,6 +451,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             bar.set_postfix(laps=len(lap_times[0]), overtakes=overtakes, refresh=False)
         if len(lap_times[0]) >= laps or not np.all(np.isfinite(x[0])):
             break
+        if stop is not None and stop(s_now):
+            break
     bar.close()
     planner.close()
     return RaceLog(t=np.arange(len(states[0])) * dt, states=np.array(states),
@@ -475,3 +480,48 @@ def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,
         specs.append(OpponentSpec(gap=gap, speed_fraction=float(rng.uniform(0.80, 0.92)),
                                   offset=float(rng.uniform(-1.5, 1.5))))
     return specs
+
+
+@dataclass(frozen=True)
+class OvertakeScenario:
+    """One seeded passing manoeuvre: an opponent ahead of the ego car at the start."""
+
+    start_s: float  # where the ego car starts on the raceline [m]
+    gap: float  # the opponent's head start along the raceline [m]
+    speed_fraction: float  # the opponent's speed as a fraction of the raceline's [-]
+    offset: float  # the opponent's line, left of the raceline [m]
+
+
+def overtake_scenarios(count: int, line: Raceline, seed: int = 0) -> list[OvertakeScenario]:
+    """``count`` reproducible scenarios: start anywhere on the lap, gaps 20 to 60 m,
+    opponents at 75 to 90 % of the raceline's speed, on lines -2 to 2 m from it."""
+    rng = np.random.default_rng(seed)
+    return [OvertakeScenario(start_s=float(rng.uniform(0.0, line.length)),
+                             gap=float(rng.uniform(20.0, 60.0)),
+                             speed_fraction=float(rng.uniform(0.75, 0.90)),
+                             offset=float(rng.uniform(-2.0, 2.0)))
+            for _ in range(count)]
+
+
+def run_overtake(line: Raceline, track: Track, car: VehicleParams,
+                 scenario: OvertakeScenario, options: NMPCOptions | None = None,
+                 overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
+                 clear: float = 10.0) -> dict[str, Any]:
+    """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
+    or ``max_time`` [s] is up; the manoeuvre's record."""
+    log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
+                                               scenario.offset)],
+               laps=100, options=options or NMPCOptions(max_opponents=1),
+               overtaking=overtaking, start_s=scenario.start_s, max_time=max_time,
+               stop=lambda s: s[0] - s[1] > clear)
+    ahead = log.s[0] - log.s[1]
+    done = bool(ahead[-1] > clear)
+    summary = log.summary()
+    return {"scenario": scenario, "passed": done,
+            "time_to_pass_s": float(log.t[-1]) if done else None,
+            "collisions": summary["collisions"],
+            "track_limit_violations": summary["track_limit_violations"],
+            "solver_failures": summary["solver_failures"],
+            "side_switches": summary["side_switches"],
+            "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
+            "log": log}

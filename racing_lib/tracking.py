@@ -32,11 +32,14 @@ class TrackingGains:
         lookahead_time: look-ahead distance per unit speed [s].
         min_lookahead: shortest look-ahead distance [m].
         speed_gain: driving command per m/s of speed error [s/m].
+        preview_time: the speed target is the slowest of the next preview_time x speed
+            metres of the line [s].
     """
 
     lookahead_time: float = 0.5
     min_lookahead: float = 10.0
     speed_gain: float = 0.3
+    preview_time: float = 0.6
 
     def __post_init__(self) -> None:
         if self.lookahead_time <= 0 or self.min_lookahead <= 0 or self.speed_gain <= 0:
@@ -89,9 +92,11 @@ class LineFollower:
         t = self.line.tangent(s)
         return self.line.position(s) + self.offset * np.array([-t[1], t[0]])
 
-    def target_speed(self, s: float) -> float:
-        """The speed the follower aims for at arc length s [m/s]."""
-        return self.speed_fraction * float(self.line.speed_at(s))
+    def target_speed(self, s: float, preview: float = 0.0) -> float:
+        """The speed the follower aims for at arc length s [m/s]: its fraction of the
+        slowest raceline speed over the next ``preview`` metres (so it brakes in time)."""
+        ahead = s + np.linspace(0.0, preview, 8)
+        return self.speed_fraction * float(np.min(self.line.speed_at(ahead)))
 
     def control(self, state: Any, s: float, previous_delta: float, dt: float) -> np.ndarray:
         """Inputs [delta, D] at ``state`` whose raceline arc length is ``s``."""
@@ -100,4 +105,6 @@ class LineFollower:
         target = self.point(s + lookahead)
         delta = rate_limited(pure_pursuit(state, target[0], target[1], self.car),
                              previous_delta, self.car, dt)
-        return np.array([delta, speed_command(speed, self.target_speed(s), self.gains)])
+        preview = self.gains.preview_time * speed
+        return np.array([delta, speed_command(speed, self.target_speed(s, preview),
+                                              self.gains)])
