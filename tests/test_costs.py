@@ -62,8 +62,20 @@ def test_avoidance_scales_with_relative_speed_and_the_ellipse():
 
 
 def test_slip_cost_is_zero_inside_the_safe_angle_and_quadratic_beyond():
-    assert slip_cost(0.05, -0.06, W) == 0.0
-    assert slip_cost(W.alpha_safe + 0.01, -(W.alpha_safe + 0.02), W) == pytest.approx(5e-4)
+    # The corner at alpha_safe is rounded over 5 mrad: nearly nothing well inside it,
+    # the squared excess (to within 1 %) well beyond it, for both signs of slip.
+    assert slip_cost(0.03, -0.04, W) < 1e-8
+    beyond = slip_cost(W.alpha_safe + 0.03, -(W.alpha_safe + 0.04), W)
+    assert beyond == pytest.approx(0.03**2 + 0.04**2, rel=0.01)
+
+
+def test_keep_out_is_a_wall_that_does_not_fade_with_relative_speed():
+    from racing_lib.costs import keep_out
+
+    inside = keep_out(0.0, 2.0, 4.9, 1.93, 4.9, 1.93)  # side by side, 2 m apart
+    assert inside > 0.1
+    assert keep_out(0.0, 3.0, 4.9, 1.93, 4.9, 1.93) < 1e-4  # outside the ellipse
+    assert keep_out(-10.0, 0.0, 4.9, 1.93, 4.9, 1.93) < 1e-4  # 10 m behind
 
 
 def test_costs_take_casadi_symbols():
