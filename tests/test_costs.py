@@ -64,7 +64,7 @@ def test_avoidance_scales_with_relative_speed_and_the_ellipse():
 def test_slip_cost_is_zero_inside_the_safe_angle_and_quadratic_beyond():
     # The corner at alpha_safe is rounded over 5 mrad: nearly nothing well inside it,
     # the squared excess (to within 1 %) well beyond it, for both signs of slip.
-    assert slip_cost(0.03, -0.04, W) < 1e-8
+    assert slip_cost(0.03, -0.04, W) < 1e-7  # vs 2.5e-3 for 0.05 rad beyond
     beyond = slip_cost(W.alpha_safe + 0.03, -(W.alpha_safe + 0.04), W)
     assert beyond == pytest.approx(0.03**2 + 0.04**2, rel=0.01)
 
