@@ -9,6 +9,11 @@ Modules, one idea each, following the paper's sections:
 - :mod:`racing_lib.vehicle`    dynamic bicycle model with lift and drag (Eq. 1), RK4
 - :mod:`racing_lib.track`      tracks: centreline, widths, boundaries, loaders
 - :mod:`racing_lib.raceline`   the time-optimal global raceline (Eq. 4), projection P (Eq. 5)
+- :mod:`racing_lib.costs`      the NMPC cost terms (Eqs. 6 to 9) and the contouring baseline
+- :mod:`racing_lib.nmpc`       the local NMPC (Eq. 10), built once, solved warm-started
+- :mod:`racing_lib.tracking`   pure pursuit and a speed controller (the opponents' driver)
+- :mod:`racing_lib.overtaking` Algorithm 1: vicinity check, left/right candidates, memory
+- :mod:`racing_lib.simulation` closed-loop laps and the multi-car race
 - :mod:`racing_lib.plotting`   one look for every figure
 - :mod:`racing_lib.cli`        the ``racing-lib`` command
 """

@@ -24,20 +24,34 @@ When IPOPT fails or misses its iteration limit the planner returns the shifted p
 plan, marks the result, and counts it (:attr:`Planner.failures`); the caller never sees
 an exception from the solver.
 
-Status (work in progress, issue 4). Measured with the defaults, one flying lap from the
-raceline at s = 0, plant with 4 RK4 sub-steps, on a 2-core machine:
+Speed (interpreted CasADi, IPOPT with MUMPS). The exact Hessian of 25 RK4 steps is
+about 340k SX instructions, 3 ms per IPOPT iteration. Three things bring a warm solve to
+2 to 4 iterations of about 4 ms:
+
+- ``hessian="euler"``: the Hessian of the Lagrangian takes each RK4 step's curvature
+  from one Euler step of Eq. 1 (the same to O(dt^2); gradients and Jacobians stay
+  exact, so the solution is the same). About a fifth of the exact Hessian's cost. Near
+  the tyres' limit it can make IPOPT cycle: a warm Euler solve stops after 20
+  iterations and is retried once, from the same start, with the exact Hessian; retries
+  are counted (:attr:`Planner.retries`) and their time is in the solve time.
+- The warm start carries the shifted primal solution *and* the shifted multipliers, and
+  IPOPT starts from a small fixed barrier (``IPOPT_TUNED``); the first solve, and the
+  one after a failure, use IPOPT's adaptive barrier instead (``IPOPT_COLD``).
+- One NLP per number of opponents in view, so the opponent terms (about 50k Hessian
+  instructions each) are paid only while there are opponents.
+
+Measured with the defaults, one lap from the raceline at s = 0, plant with 4 RK4
+sub-steps, on a 2-core machine (``benchmarks/lap_matrix.py`` runs every track, cost and
+start; chapter 5 of the book shows the table):
 
     track cost       lap [s] raceline [s] distance [m] violations failures solve [ms]
-    ims   paper        47.88   46.43       3996.4          0         0    38 / 101
-    ims   contouring   47.91   46.43       3999.7          0         0    38 / 44
-    road  paper        71.69   69.50       4192.0          0         0    44 / 75
-    road  contouring   72.91   69.50       4197.4         20         0    49 / 92
+    ims   paper        47.88   46.43       3996.4          0         0    12.6 / 13.7
+    ims   contouring   47.87   46.43       3996.6          0         0     9.8 / 13.1
+    road  paper        71.69   69.50       4192.0          0         0    12.5 / 20.1
+    road  contouring   71.69   69.50       4191.5          0         0    12.4 / 20.6
 
-(solve: median / p95; violations: control steps with the car's edge beyond the track's)
-
-Not yet done: the 15 ms median (the Hessian of 25 RK4 stages costs about 3 ms per IPOPT
-iteration interpreted), starts off the raceline, a CSV track, and the chapter. Hence
-``racing-lib lap`` stays disabled.
+(solve: median / p95 with two runs in parallel, one per core; violations: control steps
+with the car's edge beyond the track's.)
 """
 
 from __future__ import annotations
