@@ -32,7 +32,9 @@ class CostWeights:
 
     Attributes:
         k_pt: progress reward weight [s/m per stage].
-        k_ot: opponent avoidance weight [s/m].
+        k_ot: opponent avoidance weight [s/m]. The paper gives no values; with 2.0 the
+            ego car settled in the wake of a car at 76 to 87 % of its speed and never
+            passed (4 of 4 seeded scenarios on IMS), with 0.5 it passed cleanly.
         k_dt: drafting attraction weight [1/m].
         k_st: slip safety weight [1/rad^2].
         alpha_safe: slip angle beyond which C_st acts [rad].
@@ -44,7 +46,7 @@ class CostWeights:
     """
 
     k_pt: float = 1.0
-    k_ot: float = 2.0
+    k_ot: float = 0.5
     k_dt: float = 0.3
     k_st: float = 2000.0
     alpha_safe: float = 0.07
