@@ -3,9 +3,6 @@
 Every subcommand takes ``--json`` to print one JSON object on stdout. Bad input (a track
 file with a broken row, an unknown name, a non-physical parameter) exits with status 2 and
 one line on stderr that names the problem; never a traceback. Progress goes to stderr.
-
-Subcommands whose part of the library is not built yet say so and exit with status 2:
-they never print made-up numbers.
 """
 
 from __future__ import annotations
@@ -19,12 +16,6 @@ from typing import Any
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
-
-# Subcommands of DESIGN.md that later issues implement: name -> what is missing.
-NOT_YET = {
-    "bench": "the real-time solver benchmark (issue 6)",
-}
-
 
 # Subcommands that report their progress on stderr by default.
 PROGRESS = {"raceline", "lap", "race", "bench"}
@@ -142,11 +133,11 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-def _not_yet(name: str) -> Callable[[argparse.Namespace], dict[str, Any]]:
-    def command(_args: argparse.Namespace) -> dict[str, Any]:
-        raise CliError(f"'racing-lib {name}' is not available yet: it needs {NOT_YET[name]}")
+def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
+    """Solve-time figures of each solver configuration on the same closed-loop lap."""
+    from racing_lib.bench import run
 
-    return command
+    return run(tuple(args.configs), args.track, args.max_time, progress=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -193,7 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-drafting-cost", action="store_true")
     p.add_argument("--animate", metavar="race.html")
 
-    add("bench", "print solve-time figures", _not_yet("bench"))
+    p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
+    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated"],
+                   help="configurations (racing_lib.bench.CONFIGS)")
+    p.add_argument("--track", default="road", metavar="NAME|FILE")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="stop each run after this many simulated seconds")
     return parser
 
 

@@ -279,6 +279,7 @@ class RaceLog:
     success: np.ndarray  # (n,) the applied plan converged
     retried: np.ndarray  # (n,)
     directions: list[str]  # Algorithm 1's choice per step
+    statuses: list[str]  # IPOPT's return status of the applied plan, per step
     lap_times: list[list[float]]  # per car
     collisions: int
     track_limit_violations: int  # ego car
@@ -361,7 +362,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     s_log = [[si] for si in s_now]
     inputs: list[list[np.ndarray]] = [[] for _ in cars]
     tows: list[list[float]] = [[] for _ in cars]
-    solve_s, success, retried, directions = [], [], [], []
+    solve_s, success, retried, directions, statuses = [], [], [], [], []
     lap_times: list[list[float]] = [[] for _ in cars]
     lap_t0 = [0.0] * n_cars
     u_prev = [np.zeros(2) for _ in cars]
@@ -396,6 +397,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         success.append(plan.success)
         retried.append(plan.retried)
         directions.append(decision.direction)
+        statuses.append(plan.status)
         u = [plan.u if plan.success or k > 0 else np.zeros(2)]
         for i in range(1, n_cars):
             u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
@@ -459,7 +461,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    s=np.array(s_log), inputs=np.array(inputs), alpha_cd=np.array(tows),
                    solve_s=np.array(solve_s), success=np.array(success, dtype=bool),
                    retried=np.array(retried, dtype=bool), directions=directions,
-                   lap_times=lap_times, collisions=collisions,
+                   statuses=statuses, lap_times=lap_times, collisions=collisions,
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,

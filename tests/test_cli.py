@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from racing_lib.cli import NOT_YET, main
+from racing_lib.cli import main
 
 
 def run(capsys, *args):
@@ -37,14 +37,6 @@ def test_a_bad_track_file_exits_2_with_one_line_naming_the_row(capsys, tmp_path)
 def test_an_unknown_track_name_exits_2(capsys):
     status, _, err = run(capsys, "track", "--track", "nowhere")
     assert status == 2 and "nowhere" in err
-
-
-@pytest.mark.parametrize("command", sorted(NOT_YET))
-def test_commands_of_later_issues_say_so_and_exit_2(capsys, command):
-    extra = {"lap": ["--track", "ims"],
-             "race": ["--track", "ims", "--laps", "1", "--opponents", "1"], "bench": []}
-    status, out, err = run(capsys, command, *extra[command], "--json")
-    assert status == 2 and out == "" and "not available yet" in err
 
 
 def test_raceline_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
@@ -86,3 +78,42 @@ def test_lap_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
 def test_lap_refuses_zero_laps(capsys):
     status, out, err = run(capsys, "lap", "--track", "ims", "--laps", "0")
     assert status == 2 and out == "" and "--laps" in err
+
+
+def test_race_json_and_animation(capsys, tmp_path, monkeypatch):
+    from shapes import oval
+
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    track_csv = tmp_path / "oval.csv"
+    oval().to_csv(track_csv)
+    page = tmp_path / "race.html"
+    status, out, err = run(capsys, "race", "--track", str(track_csv), "--laps", "1",
+                           "--opponents", "1", "--seed", "3", "--animate", str(page), "--json")
+    assert status == 0, err
+    result = json.loads(out)
+    for key in ("lap_times_s", "final_positions", "overtakes", "collisions",
+                "track_limit_violations", "solver_failures", "solve_ms_median",
+                "solve_ms_p95", "realtime_factor"):
+        assert key in result
+    assert len(result["final_positions"]) == 2 and len(result["lap_times_s"][0]) == 1
+    html = page.read_text()
+    assert "<svg" in html and "<script>" in html and "http" not in html.replace(
+        "http://www.w3.org/2000/svg", "")  # self-contained: nothing from the network
+
+
+def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, monkeypatch):
+    from shapes import oval
+
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    track_csv = tmp_path / "oval.csv"
+    oval().to_csv(track_csv)
+    status, out, err = run(capsys, "bench", "--track", str(track_csv), "--configs", "paper",
+                           "tuned", "--max-time", "1.0", "--json")
+    assert status == 0, err
+    result = json.loads(out)
+    assert set(result["configurations"]) == {"paper", "tuned"}
+    tuned = result["configurations"]["tuned"]
+    assert result["solve_ms_median"] == tuned["solve_ms_median"]
+    assert tuned["steps"] == 25 and sum(tuned["statuses"].values()) == 25
+    assert "rti" in result["missing"]
+    assert result["speedup_vs_paper"]["paper"] == 1.0
