@@ -115,3 +115,24 @@ def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
     for key in ("lap_times_s", "overtakes", "solver_failures", "solve_ms_median",
                 "solve_ms_p95", "realtime_factor"):
         assert key in summary
+
+
+def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones(setup):
+    from racing_lib.overtaking import OvertakingOptions
+
+    track, line = setup
+    x0 = start_state(line, 0.0, speed=30.0)
+    ahead = start_state(line, 20.0, speed=18.0)
+    slow = Opponent(ahead[0], ahead[1], ahead[2], 18.0,
+                    prediction=predict_along(line, 20.0, 0.0, 18.0, 25, 0.04))
+    decisions = {}
+    for parallel in (False, True):
+        planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                                    OvertakingOptions(parallel=parallel))
+        first = planner.step(x0, 0.0, np.zeros(2), [])
+        decisions[parallel] = planner.step(x0, 0.0, first.plan.u, [slow])
+        planner.close()
+    assert decisions[True].direction == decisions[False].direction
+    for side in SIDES:
+        assert decisions[True].candidates[side].cost == pytest.approx(
+            decisions[False].candidates[side].cost, rel=1e-6)
