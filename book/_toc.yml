@@ -14,6 +14,8 @@ parts:
   - caption: Planning
     chapters:
       - file: notebooks/04_raceline
+      - file: notebooks/05_cost_terms
+      - file: notebooks/06_overtaking
   - caption: Notes
     chapters:
       - file: errata
