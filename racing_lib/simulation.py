@@ -98,9 +98,33 @@ def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: floa
 STARTS = ("raceline", "offset", "slow", "angle")
 
 
+def straight_start(line: Raceline, straight_curvature: float = 1.0 / 500.0) -> float:
+    """Arc length of the middle of the raceline's longest straight [m]: the longest run of
+    points with |kappa| below ``straight_curvature`` [1/m] (0 if there is none)."""
+    flat = np.abs(line.curvature) < straight_curvature
+    if not flat.any():
+        return 0.0
+    if flat.all():
+        return 0.0
+    shift = int(np.argmin(flat))  # start the scan on a curved point: runs do not wrap
+    rolled = np.roll(flat, -shift)
+    best_len, best_mid, run_start = 0.0, 0.0, None
+    s_rolled = np.mod(np.roll(line.s, -shift) - line.s[shift], line.length)
+    for i, is_flat in enumerate(np.r_[rolled, False]):
+        if is_flat and run_start is None:
+            run_start = i
+        elif not is_flat and run_start is not None:
+            a, b = s_rolled[run_start], s_rolled[i - 1]
+            if b - a > best_len:
+                best_len, best_mid = b - a, 0.5 * (a + b)
+            run_start = None
+    return float(np.mod(best_mid + line.s[shift], line.length))
+
+
 def named_start(line: Raceline, track: Track, car: VehicleParams, kind: str = "raceline",
-                s: float = 0.0) -> np.ndarray:
-    """One of the standard starts at arc length s of the raceline [m]:
+                s: float | None = None) -> np.ndarray:
+    """One of the standard starts at arc length s of the raceline [m] (``None``: the
+    middle of its longest straight, :func:`straight_start`):
 
     - ``"raceline"``: on the raceline at its speed;
     - ``"offset"``: 3 m beside it (towards the side with more room, at most up to 0.5 m
@@ -111,6 +135,8 @@ def named_start(line: Raceline, track: Track, car: VehicleParams, kind: str = "r
     """
     if kind not in STARTS:
         raise ValueError(f"start must be one of {STARTS}, got {kind!r}")
+    if s is None:
+        s = straight_start(line)
     pos = line.position(s)
     s_track, n_line = track.project(float(pos[0]), float(pos[1]))
     pt = track.interpolate(s_track)
@@ -133,8 +159,8 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
                planner: Planner | None = None) -> LapLog:
     """Drive ``laps`` laps with the NMPC from ``x0`` (default: on the raceline at s = 0).
 
-    Lap k ends when the car's unwrapped arc length on the raceline passes k L; the first
-    lap is timed from the start.
+    Lap k ends when the car's unwrapped arc length on the raceline has grown by k L since
+    the start (a flying lap from wherever the car starts).
     """
     options = options or NMPCOptions()
     wall_t0 = time.perf_counter()
@@ -151,7 +177,9 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     retried, iterations = [], []
     lap_times: list[float] = []
     lap_t0, violations, distance = 0.0, 0, 0.0
-    u_prev = np.zeros(2)
+    # The optimal lap's inputs where the car starts: the rate limit's first reference.
+    u_prev = np.array([np.interp(np.mod(s_now, line.length), line.s, line.inputs[:, j])
+                       for j in range(2)])
     half = 0.5 * car.width
     s_unwrapped = s_now
     # Progress in metres along the raceline, the lap count beside it.
@@ -160,7 +188,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     bar_at = 0
     for k in range(steps):
         plan = planner.solve(x, float(np.mod(s_unwrapped, line.length)), u_prev)
-        u = plan.u if plan.success or k > 0 else np.array([0.0, 0.0])
+        u = plan.u if plan.success or k > 0 else u_prev
         x_next = np.asarray(plant(x, u, 1.0)).ravel()
         distance += float(np.hypot(x_next[0] - x[0], x_next[1] - x[1]))
         s_next = float(line.project(x_next[0], x_next[1], iterations=4,
@@ -180,9 +208,10 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         iterations.append(plan.iterations)
         x, u_prev = x_next, u
         t_now = (k + 1) * dt
-        while len(lap_times) < int(np.floor(s_unwrapped / line.length)):
-            # The crossing of the next multiple of L, interpolated inside the step.
-            target = (len(lap_times) + 1) * line.length
+        while len(lap_times) < int(np.floor((s_unwrapped - s_log[0]) / line.length)):
+            # The crossing of the start point plus the next multiple of L, interpolated
+            # inside the step.
+            target = s_log[0] + (len(lap_times) + 1) * line.length
             frac = (target - s_log[-2]) / max(s_log[-1] - s_log[-2], 1e-9)
             t_cross = t_now - dt + frac * dt
             lap_times.append(t_cross - lap_t0)

@@ -21,7 +21,13 @@ def club() -> np.ndarray:
     # Narrower on one side of the loop than on the other, asymmetric left and right.
     w_right = 6.0 + 1.0 * np.sin(theta)
     w_left = 6.0 + 0.8 * np.cos(theta + 0.4)
-    return np.column_stack([x, y, w_right, w_left])
+    rows = np.column_stack([x, y, w_right, w_left])
+    # The start line on the straightest part of the loop, as on a real circuit (a start
+    # in a corner at the tyres' limit leaves no margin for a start off the raceline).
+    dx, dy = np.gradient(x), np.gradient(y)
+    ddx, ddy = np.gradient(dx), np.gradient(dy)
+    curvature = np.abs(dx * ddy - dy * ddx) / (dx**2 + dy**2) ** 1.5
+    return np.roll(rows, -int(np.argmin(curvature)), axis=0)
 
 
 def main() -> None:
