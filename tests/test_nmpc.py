@@ -13,13 +13,9 @@ from racing_lib.simulation import STARTS, drive_laps, named_start, start_state
 CAR = av21()
 
 
-@pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    import os
-
-    os.environ["RACING_LIB_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    track = oval()
-    return track, optimise(track, CAR, "mincurv")
+@pytest.fixture
+def setup(oval_mincurv):
+    return oval_mincurv
 
 
 def test_a_solve_from_the_raceline_converges_and_stays_on_it(setup):

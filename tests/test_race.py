@@ -3,13 +3,11 @@ Algorithm 1's memory, and a short race on a small oval."""
 
 import numpy as np
 import pytest
-from shapes import oval
 
 from racing_lib.drafting import drag_factor
 from racing_lib.nmpc import NMPCOptions, Opponent, predict_along
 from racing_lib.overtaking import SIDES, OvertakingPlanner, pursuit_trajectory
 from racing_lib.params import DraftingParams, av21
-from racing_lib.raceline import optimise
 from racing_lib.simulation import (
     OpponentSpec,
     car_corners,
@@ -24,13 +22,9 @@ from racing_lib.vehicle import model
 CAR = av21()
 
 
-@pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    import os
-
-    os.environ["RACING_LIB_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    track = oval()
-    return track, optimise(track, CAR, "mincurv")
+@pytest.fixture
+def setup(oval_mincurv):
+    return oval_mincurv
 
 
 def test_cars_side_by_side_touch_only_when_closer_than_their_width():
