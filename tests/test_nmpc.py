@@ -111,3 +111,18 @@ def test_an_opponent_in_view_switches_to_the_problem_with_its_terms(setup):
     far_ahead = start_state(line, s=60.0, speed=20.0)
     plan = planner.solve(x0, 0.0, opponents=[Opponent(*far_ahead[:3], 20.0)])
     assert plan.success and sorted(planner._problems) == [0, 1]
+
+
+def test_a_missed_deadline_is_a_counted_failure_with_the_shifted_plan(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    x0 = start_state(line, speed=30.0)
+    good = planner.solve(x0, 0.0)
+    assert good.success
+    hurried = Planner(line, track, CAR, NMPCOptions(max_opponents=0, deadline=1e-6))
+    hurried._z_prev, hurried._lam_prev = planner._z_prev, planner._lam_prev
+    plan = hurried.solve(x0, 0.0, good.u)
+    assert not plan.success and hurried.failures == 1
+    assert "Time" in plan.status or "time" in plan.status  # IPOPT's wall-time exit
+    # The applied input is the last plan's second one (the plan shifted by one step).
+    assert np.allclose(plan.u, good.inputs[1])
