@@ -236,10 +236,7 @@ def _room(line: Raceline, track: Track, car: VehicleParams,
     that itself runs closer than that to an edge gets a negative room there: the
     planner then keeps a little inside the raceline.
     """
-    s_track, n_line = track.project(line.x, line.y)
-    pt = track.interpolate(s_track)
-    half = 0.5 * car.width
-    left, right = pt.w_left - n_line - half, pt.w_right + n_line - half
+    left, right = track.room(line.x, line.y, keep=0.5 * car.width)
     if np.any(left < -0.05) or np.any(right < -0.05):
         raise ValueError("the raceline leaves less than half a car width to the edge")
     return left - margin, right - margin

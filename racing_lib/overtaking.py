@@ -228,15 +228,12 @@ class OvertakingPlanner:
         seen = seen[:opt.max_opponents]
         in_view = [opponents[i] for i in seen]
         target = None
-        if in_view and self.main._z_prev is not None:
-            planned = self.main._shifted(self.main._z_prev, state)
+        if in_view:
+            # The previous plan's N - 1 steps; before the first plan, the straight guess.
+            planned = (self.main._shifted(self.main._z_prev, state)
+                       if self.main._z_prev is not None
+                       else self.main.initial_guess(state, s0, u_prev))
             xy = planned[:self.main._n_x].reshape(-1, N_STATES)[:opt.horizon, :2]
-            near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
-            target = None if near is None else seen[near]
-        elif in_view:
-            # No previous plan yet: check the straight initial trajectory instead.
-            guess = self.main.initial_guess(state, s0, u_prev)
-            xy = guess[:self.main._n_x].reshape(-1, N_STATES)[:opt.horizon, :2]
             near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
             target = None if near is None else seen[near]
         if target is None:

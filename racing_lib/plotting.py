@@ -140,12 +140,9 @@ def speed_line(ax: Any, x: Sequence[float], y: Sequence[float], speed_mps: Seque
 def draw_car(ax: Any, state: Sequence[float], length: float = 4.9, width: float = 1.93, *,
              color: str = COLORS["ego"], scale: float = 1.0, **kwargs: Any) -> Any:
     """A car as a filled rectangle at its pose (x, y, phi), ``scale`` times its size."""
-    x, y, phi = (float(v) for v in state[:3])
-    c, s = np.cos(phi), np.sin(phi)
-    half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * (0.5 * length * scale,
-                                                              0.5 * width * scale)
-    corners = np.column_stack([x + c * half[:, 0] - s * half[:, 1],
-                               y + s * half[:, 0] + c * half[:, 1]])
+    from racing_lib.simulation import car_corners  # not at import: it loads the NMPC
+
+    corners = car_corners(state, length * scale, width * scale)
     patch = mpl.patches.Polygon(corners, closed=True, color=color, **kwargs)
     ax.add_patch(patch)
     return patch

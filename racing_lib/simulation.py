@@ -98,13 +98,31 @@ def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: floa
 STARTS = ("raceline", "offset", "slow", "angle")
 
 
+def _over_the_edge(track: Track, state: np.ndarray, half_width: float) -> bool:
+    """A track-limit violation: the car's centre closer than half its width to an edge."""
+    left, right = track.room(state[0], state[1], keep=half_width)
+    return bool(min(left, right) < -1e-6)
+
+
+def _count_laps(lap_times: list[float], lap_t0: float, s_log: list[float], t_now: float,
+                dt: float, length: float) -> float:
+    """Append the laps completed in the last step (a lap ends when the unwrapped arc
+    length has grown by another ``length`` since the start, the crossing interpolated
+    inside the step); returns the time the current lap began."""
+    while len(lap_times) < int(np.floor((s_log[-1] - s_log[0]) / length)):
+        target = s_log[0] + (len(lap_times) + 1) * length
+        frac = (target - s_log[-2]) / max(s_log[-1] - s_log[-2], 1e-9)
+        t_cross = t_now - dt + frac * dt
+        lap_times.append(t_cross - lap_t0)
+        lap_t0 = t_cross
+    return lap_t0
+
+
 def straight_start(line: Raceline, straight_curvature: float = 1.0 / 500.0) -> float:
     """Arc length of the middle of the raceline's longest straight [m]: the longest run of
     points with |kappa| below ``straight_curvature`` [1/m] (0 if there is none)."""
     flat = np.abs(line.curvature) < straight_curvature
-    if not flat.any():
-        return 0.0
-    if flat.all():
+    if flat.all() or not flat.any():
         return 0.0
     shift = int(np.argmin(flat))  # start the scan on a curved point: runs do not wrap
     rolled = np.roll(flat, -shift)
@@ -138,10 +156,8 @@ def named_start(line: Raceline, track: Track, car: VehicleParams, kind: str = "r
     if s is None:
         s = straight_start(line)
     pos = line.position(s)
-    s_track, n_line = track.project(float(pos[0]), float(pos[1]))
-    pt = track.interpolate(s_track)
-    half = 0.5 * car.width
-    left, right = float(pt.w_left) - n_line - half, float(pt.w_right) + n_line - half
+    left, right = (float(v) for v in track.room(float(pos[0]), float(pos[1]),
+                                                 keep=0.5 * car.width))
     side = 1.0 if left >= right else -1.0
     if kind == "offset":
         return start_state(line, s, offset=side * min(3.0, max(left, right) - 0.5))
@@ -194,10 +210,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         s_next = float(line.project(x_next[0], x_next[1], iterations=4,
                                     s_guess=s_unwrapped + x[3] * dt))
         s_unwrapped = s_next
-        s_t, n = track.project(x_next[0], x_next[1])
-        pt = track.interpolate(s_t)
-        if n > pt.w_left - half + 1e-6 or -n > pt.w_right - half + 1e-6:
-            violations += 1
+        violations += _over_the_edge(track, x_next, half)
         states.append(x_next)
         inputs.append(u)
         s_log.append(s_unwrapped)
@@ -208,14 +221,9 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         iterations.append(plan.iterations)
         x, u_prev = x_next, u
         t_now = (k + 1) * dt
-        while len(lap_times) < int(np.floor((s_unwrapped - s_log[0]) / line.length)):
-            # The crossing of the start point plus the next multiple of L, interpolated
-            # inside the step.
-            target = s_log[0] + (len(lap_times) + 1) * line.length
-            frac = (target - s_log[-2]) / max(s_log[-1] - s_log[-2], 1e-9)
-            t_cross = t_now - dt + frac * dt
-            lap_times.append(t_cross - lap_t0)
-            lap_t0 = t_cross
+        done = len(lap_times)
+        lap_t0 = _count_laps(lap_times, lap_t0, s_log, t_now, dt, line.length)
+        if len(lap_times) > done:
             bar.set_postfix(laps=len(lap_times), refresh=False)
         travelled = min(round(s_unwrapped - s_log[0]), bar.total)
         if travelled > bar_at:
@@ -446,10 +454,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             s_log[i].append(s_now[i])
         x, u_prev = x_next, u
         # Bookkeeping: track limits (ego), collisions, order changes, laps.
-        s_t, n = track.project(x[0][0], x[0][1])
-        pt = track.interpolate(s_t)
-        if n > pt.w_left - half + 1e-6 or -n > pt.w_right - half + 1e-6:
-            violations += 1
+        violations += _over_the_edge(track, x[0], half)
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
@@ -468,13 +473,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             ahead[i] = now_ahead
         t_now = (k + 1) * dt
         for i in range(n_cars):
-            start = s_log[i][0]
-            while len(lap_times[i]) < int(np.floor((s_now[i] - start) / line.length)):
-                target = start + (len(lap_times[i]) + 1) * line.length
-                frac = (target - s_log[i][-2]) / max(s_log[i][-1] - s_log[i][-2], 1e-9)
-                t_cross = t_now - dt + frac * dt
-                lap_times[i].append(t_cross - lap_t0[i])
-                lap_t0[i] = t_cross
+            lap_t0[i] = _count_laps(lap_times[i], lap_t0[i], s_log[i], t_now, dt,
+                                    line.length)
         travelled = min(round(s_now[0] - start_s), bar.total)
         if travelled > bar_at:
             bar.update(travelled - bar_at)

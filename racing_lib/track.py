@@ -347,6 +347,13 @@ class Track:
         """Signed distance from the centreline, positive to the left [m] (see :meth:`project`)."""
         return self.project(x, y)[1]
 
+    def room(self, x: ArrayLike, y: ArrayLike, keep: float = 0.0) -> tuple[Any, Any]:
+        """Room from points to the left and right edges, less ``keep`` [m] (e.g. half a car
+        width): negative beyond an edge. Floats or arrays, as ``x`` and ``y``."""
+        s, n = self.project(x, y)
+        pt = self.interpolate(s)
+        return pt.w_left - n - keep, pt.w_right + n - keep
+
     def contains(self, x: ArrayLike, y: ArrayLike, margin: float = 0.0) -> Any:
         """Whether points are on the road: ``-w_right + margin <= n <= w_left - margin``.
 
