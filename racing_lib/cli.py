@@ -119,11 +119,14 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
     car = av21()
     line = optimise(track, car, progress=True)
     weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
-    options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3))
+    options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3),
+                          codegen=args.codegen)
     log = race(line, track, car, seeded_opponents(args.opponents, args.seed), laps=args.laps,
                options=options, progress=True)
     result = {"track": track.name, "laps": args.laps, "opponents": args.opponents,
-              "seed": args.seed, "drafting_cost": not args.no_drafting_cost, **log.summary()}
+              "seed": args.seed, "drafting_cost": not args.no_drafting_cost,
+              "codegen": args.codegen, **log.summary(),
+              "planner_build_s": round(log.extra["planner_build_s"], 1)}
     if args.animate:
         from racing_lib.plotting import race_html
 
@@ -183,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-drafting-cost", action="store_true")
     p.add_argument("--animate", metavar="race.html")
+    p.add_argument("--codegen", action="store_true",
+                   help="compile the NMPC's derivatives to C with gcc first (minutes, once; "
+                        "cached), then solve about twice as fast")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated"],

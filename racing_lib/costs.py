@@ -130,21 +130,26 @@ SMOOTH_SLIP = 0.005  # rad, smoothing of the corner of max(|alpha| - alpha_safe,
 
 
 def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
-             ego_width: float) -> Any:
+             ego_width: float, clearance: float = 0.0) -> Any:
     """A wall around an opponent (ours, not the paper's): squared depth into an ellipse.
 
     Eq. 7 scales the avoidance by the relative speed, so two cars side by side at the
     same speed cost nothing and may touch. This term does not fade: with (dx, dy) the
     ego car's centre in the opponent's frame it is
 
-        max(1 - (dx / a)^2 - (dy / b)^2, 0)^2,  a = (l + l_e) / sqrt(2), b = (w + w_e) / sqrt(2)
+        max(1 - (dx / a)^2 - (dy / b)^2, 0)^2,
+        a = sqrt(2) ((l + l_e) / 2 + c),  b = sqrt(2) ((w + w_e) / 2 + c)
 
-    (the ellipse through the corners of the two cars' combined rectangle), with the
-    corner rounded over 0.01. It is 0 outside, 1 at the opponent's centre.
+    (the ellipse through the corners of the two cars' combined rectangle grown by the
+    ``clearance`` c [m] on every side), with the corner rounded over 0.01. It is 0
+    outside, 1 at the opponent's centre. A soft wall lets the cars a little into the
+    ellipse, so c > 0 keeps that little outside the real rectangles.
     """
+    if clearance < 0:
+        raise ValueError(f"keep_out: clearance must be >= 0, got {clearance}")
     op = ops_for(dx, dy)
-    a = (length + ego_length) / 2**0.5
-    b = (width + ego_width) / 2**0.5
+    a = 2**0.5 * (0.5 * (length + ego_length) + clearance)
+    b = 2**0.5 * (0.5 * (width + ego_width) + clearance)
     z = 1 - (dx / a) ** 2 - (dy / b) ** 2
     return (0.5 * (z + op.sqrt(z**2 + 1e-4))) ** 2
 

@@ -17,6 +17,16 @@ IPOPT finds the one its initial trajectory lies in. Every control step:
 4. With no opponent near, the "straight" initial trajectory: the previous plan shifted.
 
 The first input of the result is applied.
+
+Where we had to interpret. A candidate's label is the side of its initial trajectory,
+but IPOPT may carry it over to the other side: from 20 m behind, with a one-second
+horizon, both candidates often end in the same local minimum. The direction that is
+stored (and reported) is therefore the side the optimised plan actually passes on
+(:func:`passing_side`), and ``Decision.distinct`` says whether the two candidates ended
+on different sides, i.e. whether there was a choice at all. With a stored direction the
+warm-started plan is kept only while it stays on that side; if it drifts to the other
+one, the stored side's pursuit trajectory is optimised instead (the paper sets up the
+initial trajectory from the stored direction at every step).
 """
 
 from __future__ import annotations
@@ -45,6 +55,9 @@ class OvertakingOptions:
         vicinity: T_d, the distance between a planned ego position and an opponent's
             predicted position that starts the strategy [m].
         sensor_range: opponents further than this from the ego car are not detected [m].
+            70 m: the tow reaches 65 m behind a car (:mod:`racing_lib.drafting`), and in
+            the one-second horizon the ego car closes on a slower car by well under that;
+            every opponent in view costs the NLP its terms.
         side_factor: |d| as a multiple of half the sum of the two cars' widths [-]
             (2: the gap between the cars is one car width).
         memory: reuse the stored direction for the same target (Algorithm 1); off, both
@@ -53,7 +66,7 @@ class OvertakingOptions:
     """
 
     vicinity: float = 15.0
-    sensor_range: float = 120.0
+    sensor_range: float = 70.0
     side_factor: float = 2.0
     memory: bool = True
     parallel: bool = False
@@ -71,8 +84,9 @@ class Decision:
     plan: Plan
     target: int | None  # index of the target opponent in the list passed, or None
     direction: str  # "straight", "left" or "right"
-    candidates: dict[str, Plan]  # the plans optimised this step, by side
+    candidates: dict[str, Plan]  # the plans optimised this step, by initial side
     reused: bool  # the direction came from the memory
+    distinct: bool = False  # the two candidates ended on different sides of the target
 
 
 def detected(state: np.ndarray, opponents: list[Opponent], sensor_range: float) -> list[int]:
@@ -94,6 +108,17 @@ def closest_in_vicinity(plan_xy: np.ndarray, opponents: list[Opponent], dt: floa
         if gap < best_distance:
             best, best_distance = i, gap
     return best
+
+
+def passing_side(states: np.ndarray, target: Opponent, dt: float) -> str:
+    """The side of ``target`` a plan passes on: "left" or "right" of the target's
+    predicted pose at the stage where the plan (rows x, y, ... per stage) comes closest."""
+    forecast = target.forecast(len(states) - 1, dt)
+    k = int(np.argmin(np.hypot(states[:, 0] - forecast[:, 0], states[:, 1] - forecast[:, 1])))
+    phi = forecast[k, 2]
+    dy = -np.sin(phi) * (states[k, 0] - forecast[k, 0]) + np.cos(phi) * (states[k, 1]
+                                                                       - forecast[k, 1])
+    return "left" if dy >= 0.0 else "right"
 
 
 def pursuit_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent, side: str,
@@ -227,7 +252,7 @@ class OvertakingPlanner:
         seen.sort(key=lambda i: np.hypot(opponents[i].x - state[0], opponents[i].y - state[1]))
         seen = seen[:opt.max_opponents]
         in_view = [opponents[i] for i in seen]
-        target = None
+        target = near = None
         if in_view:
             # The previous plan's N - 1 steps; before the first plan, the straight guess.
             planned = (self.main._shifted(self.main._z_prev, state)
@@ -251,18 +276,30 @@ class OvertakingPlanner:
             if target_id != self._last_target:
                 self._last_direction = None  # a new target: its first choice is no switch
         self._last_target = target_id
+        o = opponents[target]
+        at = near  # the target's index among the opponents in view
+        offset = ot.side_factor * 0.5 * (o.width + self.car.width)
+
+        def guess(side: str) -> np.ndarray:
+            return pursuit_trajectory(state, u_prev, o, side, offset, self.line, self.car,
+                                      opt, s0)
+
         if stored is not None:
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
-            if plan.success:
+            if plan.success and passing_side(plan.states, in_view[at], opt.dt) == stored:
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
-            # The stored side failed: decide afresh below (the failure is counted).
-        o = opponents[target]
-        offset = ot.side_factor * 0.5 * (o.width + self.car.width)
-        args = {side: (state, s0, u_prev, in_view, alpha_cd,
-                       pursuit_trajectory(state, u_prev, o, side, offset, self.line,
-                                          self.car, opt, s0))
-                for side in SIDES}
+            # The warm start drifted to the other side (or failed): optimise the stored
+            # side's initial trajectory, as the paper does at every step.
+            results = self._solve_sides((stored,), {stored: (state, s0, u_prev, in_view,
+                                                             alpha_cd, guess(stored))})
+            plan, z, lam = results[stored]
+            if plan.success and passing_side(plan.states, in_view[at], opt.dt) == stored:
+                self.main._z_prev, self.main._lam_prev = z, lam
+                self._record(stored)
+                return Decision(plan, target, stored, {stored: plan}, True)
+            # That side no longer works: decide afresh below.
+        args = {side: (state, s0, u_prev, in_view, alpha_cd, guess(side)) for side in SIDES}
         results = self._solve_sides(SIDES, args)
         plans = {side: r[0] for side, r in results.items()}
         good = [side for side in SIDES if plans[side].success]
@@ -270,12 +307,15 @@ class OvertakingPlanner:
             # Neither side converged: the main planner's shifted plan is the fallback.
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
             return Decision(plan, target, "straight", plans, False)
+        ended = {side: passing_side(plans[side].states, in_view[at], opt.dt) for side in good}
         best = min(good, key=lambda side: plans[side].cost)
         _, z, lam = results[best]
         self.main._z_prev, self.main._lam_prev = z, lam
-        self.memory[target_id] = best
-        self._record(best)
-        return Decision(plans[best], target, best, plans, False)
+        direction = ended[best]
+        self.memory[target_id] = direction
+        self._record(direction)
+        return Decision(plans[best], target, direction, plans, False,
+                        distinct=len(set(ended.values())) == 2)
 
     def _record(self, direction: str) -> None:
         if self._last_direction in SIDES and direction != self._last_direction:

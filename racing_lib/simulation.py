@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from racing_lib.costs import to_frame
 from racing_lib.drafting import drag_factor
 from racing_lib.nmpc import NMPCOptions, Opponent, Planner, predict_along
 from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
@@ -67,6 +66,7 @@ class LapLog:
             "solver_failures": int((~self.success).sum()),
             "solver_retries": int(self.retried.sum()),
             "solves": len(self.solve_s),
+            "iterations_median": float(np.median(self.iterations)),
             "solve_ms_median": round(float(np.median(solve_ms)), 2),
             "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
         }
@@ -293,13 +293,50 @@ def tow_factor(follower: np.ndarray, leaders: list[np.ndarray], length: float,
     dx is the gap from the leader's rear to the follower's nose along the leader's
     heading (centre distance less one car length), dy the offset from its axis.
     """
-    best = 1.0
-    v = float(np.hypot(follower[3], follower[4]))
-    for lead in leaders:
-        ex, ey = to_frame(follower[0], follower[1], lead[0], lead[1], lead[2])
-        if ex >= 0.0:
-            continue  # not behind this car
-        best = min(best, float(drag_factor(-ex - length, ey, v, drafting)))
+    if len(leaders) == 0:
+        return 1.0
+    return float(tow_factors(np.asarray(follower)[None, :],
+                             np.asarray(leaders)[None, :, :], length, drafting)[0])
+
+
+def tow_factors(followers: np.ndarray, leaders: np.ndarray, length: Any,
+                drafting: DraftingParams) -> np.ndarray:
+    """:func:`tow_factor` for many follower states at once (e.g. every stage of a plan).
+
+    Args:
+        followers: (n, >= 5) states [x, y, phi, v_x, v_y, ...].
+        leaders: (n, m, >= 3) the m other cars' states at the same n instants.
+        length: the car length of the follower(s) [m], a float or (n,).
+    """
+    f, lead = np.asarray(followers, float), np.asarray(leaders, float)
+    c, s = np.cos(lead[..., 2]), np.sin(lead[..., 2])
+    ex = c * (f[:, None, 0] - lead[..., 0]) + s * (f[:, None, 1] - lead[..., 1])
+    ey = -s * (f[:, None, 0] - lead[..., 0]) + c * (f[:, None, 1] - lead[..., 1])
+    v = np.hypot(f[:, 3], f[:, 4])[:, None]
+    # Behind a leader (ex < 0) the gap is its rear to the follower's nose.
+    gap = -ex - np.broadcast_to(np.asarray(length, float), (len(f),))[:, None]
+    alpha = np.where(ex < 0.0, drag_factor(gap, ey, v, drafting), 1.0)
+    return alpha.min(axis=1, initial=1.0)
+
+
+def car_ahead(i: int, s: list[float], lateral: list[float], speeds: list[float],
+              cars: list[VehicleParams], reach: float = 80.0) -> tuple[float, float] | None:
+    """(gap [m], speed [m/s]) of the nearest car ahead of car ``i`` in its lane, or None.
+
+    In its lane: the two cars' lateral positions on the raceline ``lateral`` [m] are less
+    than their half widths plus 0.5 m apart. The gap is bumper to bumper along the
+    raceline (``s`` unwrapped, [m]); cars further than ``reach`` [m] are not looked at.
+    """
+    best = None
+    for j in range(len(s)):
+        if j == i:
+            continue
+        centres = s[j] - s[i]
+        side = abs(lateral[j] - lateral[i])
+        if 0.0 < centres <= reach and side < 0.5 * (cars[i].width + cars[j].width) + 0.5:
+            gap = centres - 0.5 * (cars[i].length + cars[j].length)
+            if best is None or gap < best[0]:
+                best = (gap, speeds[j])
     return best
 
 
@@ -315,6 +352,7 @@ class RaceLog:
     solve_s: np.ndarray  # (n,) the ego planner's solve times (all candidates)
     success: np.ndarray  # (n,) the applied plan converged
     retried: np.ndarray  # (n,)
+    iterations: np.ndarray  # (n,) IPOPT iterations of the applied plan's solve
     directions: list[str]  # Algorithm 1's choice per step
     statuses: list[str]  # IPOPT's return status of the applied plan, per step
     lap_times: list[list[float]]  # per car
@@ -351,6 +389,7 @@ class RaceLog:
             "solver_failures": int((~self.success).sum()),
             "solver_retries": int(self.retried.sum()),
             "solves": len(self.solve_s),
+            "iterations_median": float(np.median(self.iterations)),
             "solve_ms_median": round(float(np.median(solve_ms)), 2),
             "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
             "realtime_factor": round(self.realtime_factor, 2),
@@ -400,6 +439,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     inputs: list[list[np.ndarray]] = [[] for _ in cars]
     tows: list[list[float]] = [[] for _ in cars]
     solve_s, success, retried, directions, statuses = [], [], [], [], []
+    iterations = []
     lap_times: list[list[float]] = [[] for _ in cars]
     lap_t0 = [0.0] * n_cars
     u_prev = [np.zeros(2) for _ in cars]
@@ -407,25 +447,27 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     collisions = violations = overtakes = passed_by = 0
     half = 0.5 * car.width
     ahead = [s_now[0] > s_now[i] for i in range(n_cars)]
+    reach = [np.hypot(c.length, c.width) for c in cars]  # the rectangles' diagonals
     bar = tqdm(total=round(laps * line.length), desc="race", unit="m", disable=not progress,
                leave=False)
     bar_at = 0
     for k in range(steps):
         # The ego car: what it sees, the tow it will feel, Algorithm 1.
+        now = np.array(x)
+        lateral = np.asarray(line.lateral_error(now[:, 0], now[:, 1], np.array(s_now))).tolist()
+        speeds = np.hypot(now[:, 3], now[:, 4]).tolist()
         seen = []
         for i in range(1, n_cars):
             xi = x[i]
-            n_i = float(line.lateral_error(xi[0], xi[1], s_now[i]))
-            v_i = float(np.hypot(xi[3], xi[4]))
-            seen.append(Opponent(xi[0], xi[1], xi[2], v_i, cars[i].length, cars[i].width,
-                                 predict_along(line, s_now[i], n_i, v_i, N, dt)))
+            seen.append(Opponent(xi[0], xi[1], xi[2], speeds[i], cars[i].length,
+                                 cars[i].width,
+                                 predict_along(line, s_now[i], lateral[i], speeds[i], N, dt)))
         alpha_plan = None
         if drafting and planner.main._z_prev is not None and seen:
             planned = planner.main._shifted(planner.main._z_prev, x[0])
             X = planned[:planner.main._n_x].reshape(N + 1, -1)
-            forecasts = [o.forecast(N, dt) for o in seen]
-            alpha_plan = np.array([tow_factor(X[j], [f[j] for f in forecasts], car.length,
-                                              drafting_params) for j in range(N)])
+            forecasts = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
+            alpha_plan = tow_factors(X[:N], forecasts, car.length, drafting_params)
         t0 = time.perf_counter()
         decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
                                 alpha_cd=alpha_plan)
@@ -433,23 +475,28 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         plan = decision.plan
         success.append(plan.success)
         retried.append(plan.retried)
+        iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
         u = [plan.u if plan.success or k > 0 else np.zeros(2)]
         for i in range(1, n_cars):
             u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
-                                        float(u_prev[i][0]), dt))
+                                        float(u_prev[i][0]), dt,
+                                        ahead=car_ahead(i, s_now, lateral, speeds, cars)))
         # Physics: everyone moves, with the tow of the car ahead.
+        a_cd = np.ones(n_cars)
+        if drafting and n_cars > 1:
+            others = np.stack([np.delete(now, i, axis=0) for i in range(n_cars)])
+            a_cd = tow_factors(now, others, [c.length for c in cars], drafting_params)
         x_next = []
         for i in range(n_cars):
-            others = [x[j] for j in range(n_cars) if j != i]
-            a_cd = tow_factor(x[i], others, cars[i].length, drafting_params) if drafting else 1.0
-            tows[i].append(a_cd)
-            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd)).ravel())
+            tows[i].append(float(a_cd[i]))
+            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd[i])).ravel())
             inputs[i].append(u[i])
+        moved = np.array(x_next)
+        s_now = np.asarray(line.project(moved[:, 0], moved[:, 1], iterations=4,
+                                        s_guess=np.array(s_now) + now[:, 3] * dt)).tolist()
         for i in range(n_cars):
-            s_now[i] = float(line.project(x_next[i][0], x_next[i][1], iterations=4,
-                                          s_guess=s_now[i] + x[i][3] * dt))
             states[i].append(x_next[i])
             s_log[i].append(s_now[i])
         x, u_prev = x_next, u
@@ -458,7 +505,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
-                hit = rectangles_overlap(corners[i], corners[j])
+                far = np.hypot(*(moved[i, :2] - moved[j, :2])) > 0.5 * (reach[i] + reach[j])
+                hit = not far and rectangles_overlap(corners[i], corners[j])
                 if hit and (i, j) not in overlapping:
                     collisions += 1
                     overlapping.add((i, j))
@@ -489,7 +537,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     return RaceLog(t=np.arange(len(states[0])) * dt, states=np.array(states),
                    s=np.array(s_log), inputs=np.array(inputs), alpha_cd=np.array(tows),
                    solve_s=np.array(solve_s), success=np.array(success, dtype=bool),
-                   retried=np.array(retried, dtype=bool), directions=directions,
+                   retried=np.array(retried, dtype=bool),
+                   iterations=np.array(iterations, dtype=int), directions=directions,
                    statuses=statuses, lap_times=lap_times, collisions=collisions,
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,

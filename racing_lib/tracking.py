@@ -34,12 +34,19 @@ class TrackingGains:
         speed_gain: driving command per m/s of speed error [s/m].
         preview_time: the speed target is the slowest of the next preview_time x speed
             metres of the line [s].
+        time_gap: a car in the driver's lane ahead is followed at least this far behind,
+            in seconds at the driver's speed, plus ``min_gap`` [s].
+        min_gap: the shortest bumper-to-bumper gap kept to a car ahead [m].
+        gap_gain: speed target per metre of gap error while following [1/s].
     """
 
     lookahead_time: float = 0.5
     min_lookahead: float = 10.0
     speed_gain: float = 0.3
     preview_time: float = 0.6
+    time_gap: float = 0.3
+    min_gap: float = 3.0
+    gap_gain: float = 0.5
 
     def __post_init__(self) -> None:
         if self.lookahead_time <= 0 or self.min_lookahead <= 0 or self.speed_gain <= 0:
@@ -98,13 +105,23 @@ class LineFollower:
         ahead = s + np.linspace(0.0, preview, 8)
         return self.speed_fraction * float(np.min(self.line.speed_at(ahead)))
 
-    def control(self, state: Any, s: float, previous_delta: float, dt: float) -> np.ndarray:
-        """Inputs [delta, D] at ``state`` whose raceline arc length is ``s``."""
+    def control(self, state: Any, s: float, previous_delta: float, dt: float,
+                ahead: tuple[float, float] | None = None) -> np.ndarray:
+        """Inputs [delta, D] at ``state`` whose raceline arc length is ``s``.
+
+        ``ahead``: (gap [m], speed [m/s]) of the nearest car ahead in the driver's lane,
+        gap bumper to bumper. The driver keeps its line and does not pass: it holds
+        ``min_gap + time_gap * speed`` behind (a plain adaptive cruise control).
+        """
+        g = self.gains
         speed = float(np.hypot(state[3], state[4]))
-        lookahead = max(self.gains.min_lookahead, self.gains.lookahead_time * speed)
+        lookahead = max(g.min_lookahead, g.lookahead_time * speed)
         target = self.point(s + lookahead)
         delta = rate_limited(pure_pursuit(state, target[0], target[1], self.car),
                              previous_delta, self.car, dt)
-        preview = self.gains.preview_time * speed
-        return np.array([delta, speed_command(speed, self.target_speed(s, preview),
-                                              self.gains)])
+        v_target = self.target_speed(s, g.preview_time * speed)
+        if ahead is not None:
+            gap, v_ahead = ahead
+            v_target = min(v_target, v_ahead + g.gap_gain * (gap - g.min_gap
+                                                             - g.time_gap * speed))
+        return np.array([delta, speed_command(speed, v_target, g)])
