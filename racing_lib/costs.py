@@ -32,9 +32,13 @@ class CostWeights:
 
     Attributes:
         k_pt: progress reward weight [s/m per stage].
-        k_ot: opponent avoidance weight [s/m]. The paper gives no values; with 2.0 the
-            ego car settled in the wake of a car at 76 to 87 % of its speed and never
-            passed (4 of 4 seeded scenarios on IMS), with 0.5 it passed cleanly.
+        k_ot: opponent avoidance weight [s/m]. The paper gives no values. Eq. 7 grows
+            with the relative speed, so it also penalises pulling past a car: with 2.0
+            the ego car settled in the wake of a car at 76 to 87 % of its speed and never
+            passed (4 of 4 seeded scenarios on IMS); with 0.5 it sat 20 s in the tow of a
+            car at 89 % on the IMS straights before passing, and in the 3-opponent race
+            it never got past a pair of cars at 89 %; with 0.2 that pass took 2.7 s. The
+            keep-out wall of :func:`keep_out`, not C_ot, keeps the cars apart.
         k_dt: drafting attraction weight [1/m].
         k_st: slip safety weight [1/rad^2].
         alpha_safe: slip angle beyond which C_st acts [rad].
@@ -46,7 +50,7 @@ class CostWeights:
     """
 
     k_pt: float = 1.0
-    k_ot: float = 0.5
+    k_ot: float = 0.2
     k_dt: float = 0.3
     k_st: float = 2000.0
     alpha_safe: float = 0.07
@@ -138,17 +142,19 @@ def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
     ego car's centre in the opponent's frame it is
 
         max(1 - (dx / a)^2 - (dy / b)^2, 0)^2,
-        a = sqrt(2) ((l + l_e) / 2 + c),  b = sqrt(2) ((w + w_e) / 2 + c)
+        a = sqrt(2) (l + l_e) / 2,  b = sqrt(2) ((w + w_e) / 2 + c)
 
-    (the ellipse through the corners of the two cars' combined rectangle grown by the
-    ``clearance`` c [m] on every side), with the corner rounded over 0.01. It is 0
+    (the ellipse through the corners of the two cars' combined rectangle, widened by the
+    lateral ``clearance`` c [m] on each side), with the corner rounded over 0.01. It is 0
     outside, 1 at the opponent's centre. A soft wall lets the cars a little into the
-    ellipse, so c > 0 keeps that little outside the real rectangles.
+    ellipse; c > 0 keeps that little clear of the real rectangles where cars touch when
+    one cuts in front of the other. No clearance is added along the cars: a longer
+    ellipse would hold the ego car further back in the tow.
     """
     if clearance < 0:
         raise ValueError(f"keep_out: clearance must be >= 0, got {clearance}")
     op = ops_for(dx, dy)
-    a = 2**0.5 * (0.5 * (length + ego_length) + clearance)
+    a = 2**0.5 * 0.5 * (length + ego_length)
     b = 2**0.5 * (0.5 * (width + ego_width) + clearance)
     z = 1 - (dx / a) ** 2 - (dy / b) ** 2
     return (0.5 * (z + op.sqrt(z**2 + 1e-4))) ** 2

@@ -130,3 +130,23 @@ def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones
     for side in SIDES:
         assert decisions[True].candidates[side].cost == pytest.approx(
             decisions[False].candidates[side].cost, rel=1e-6)
+
+
+def test_a_small_seeded_batch_of_passes_has_no_collision_and_stays_on_track(setup):
+    """The chapter-6 batch in small: three seeded scenarios on the oval, each raced until
+    the ego car is 10 m ahead (or 12 s are up).
+
+    A known failure this does not cover (issue 5 is open for it): seeds 1 and 2 each
+    have one scenario where the ego car gets alongside on the inside just before the
+    oval's tight turn (R = 40 m) and the opponent, which does not yield, squeezes it
+    against the inside edge at the apex: one collision each."""
+    from racing_lib.simulation import overtake_scenarios, run_overtake
+
+    track, line = setup
+    results = [run_overtake(line, track, CAR, scenario, max_time=12.0)
+               for scenario in overtake_scenarios(3, line, seed=0)]
+    for r in results:
+        assert r["collisions"] == 0, r["scenario"]
+        assert r["track_limit_violations"] == 0, r["scenario"]
+        assert r["closest_m"] > 0.5 * CAR.width  # the centres never came near each other
+    assert sum(r["passed"] for r in results) >= 2  # the third is not done within 12 s
