@@ -36,18 +36,39 @@ RTI planners (the simulator has no hook for another planner class).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 from scipy import sparse
+from tqdm.auto import tqdm
 
-from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner, _Problem, compiled_derivatives
+from racing_lib.nmpc import (
+    NMPCOptions,
+    Opponent,
+    Plan,
+    Planner,
+    _Problem,
+    compiled_derivatives,
+    predict_along,
+)
 from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
-from racing_lib.params import VehicleParams
+from racing_lib.params import DraftingParams, VehicleParams
 from racing_lib.raceline import Raceline
+from racing_lib.simulation import (
+    OpponentSpec,
+    RaceLog,
+    _count_laps,
+    _over_the_edge,
+    car_corners,
+    rectangles_overlap,
+    start_state,
+    tow_factor,
+)
 from racing_lib.track import Track
+from racing_lib.tracking import LineFollower
 from racing_lib.vehicle import N_CONTROLS, N_STATES, model
 
 QP_SOLVERS = ("qrqp", "osqp", "daqp", "qpoases", "proxqp", "highs")
@@ -491,3 +512,143 @@ class RTIOvertakingPlanner(OvertakingPlanner):
             self._candidates[side] = RTIPlanner(self.line, self.track, self.car,
                                                 self.options, share=self.main, rti=self.rti)
         return self._candidates[side]
+
+
+def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[OpponentSpec],
+         laps: int = 1, options: NMPCOptions | None = None,
+         overtaking: OvertakingOptions | None = None, drafting: bool = True,
+         drafting_params: DraftingParams | None = None, start_s: float = 0.0,
+         plant_substeps: int = 2, max_time: float | None = None, progress: bool = False,
+         stop: Callable[[list[float]], bool] | None = None,
+         planner: OvertakingPlanner | None = None) -> RaceLog:
+    """:func:`racing_lib.simulation.race` with a given Algorithm 1 planner (default: on
+    RTI planners, :class:`RTIOvertakingPlanner`); the same scenario, physics and
+    bookkeeping step for step.
+
+    ``simulation.race`` builds its own :class:`OvertakingPlanner` and has no argument
+    for another one, so this is a copy of its loop; ``tests/test_rti.py`` checks that
+    with an IPOPT planner it gives the same race as the original, so that the two
+    cannot drift apart unnoticed.
+    """
+    options = options or NMPCOptions()
+    drafting_params = drafting_params or DraftingParams()
+    dt, N = options.dt, options.horizon
+    build_t0 = time.perf_counter()
+    if planner is None:
+        planner = RTIOvertakingPlanner(line, track, car, options, overtaking)
+    planner.main.build_all()
+    build_s = time.perf_counter() - build_t0
+    wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
+    cars = [car] + [spec.car or car for spec in opponents]
+    plants = [model(c).step_function(dt, plant_substeps) for c in cars]
+    drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
+                        for i, spec in enumerate(opponents)]
+    x = [start_state(line, start_s)]
+    s_now = [start_s]
+    for spec in opponents:
+        s_i = start_s + spec.gap
+        x.append(start_state(line, s_i, offset=spec.offset,
+                             speed=spec.speed_fraction * float(line.speed_at(s_i))))
+        s_now.append(s_i)
+    n_cars = len(cars)
+    steps = int((max_time or laps * 2.5 * line.lap_time + 10.0) / dt)
+    states = [[xi.copy()] for xi in x]
+    s_log = [[si] for si in s_now]
+    inputs: list[list[np.ndarray]] = [[] for _ in cars]
+    tows: list[list[float]] = [[] for _ in cars]
+    solve_s, success, retried, directions, statuses = [], [], [], [], []
+    lap_times: list[list[float]] = [[] for _ in cars]
+    lap_t0 = [0.0] * n_cars
+    u_prev = [np.zeros(2) for _ in cars]
+    overlapping: set[tuple[int, int]] = set()
+    collisions = violations = overtakes = passed_by = 0
+    half = 0.5 * car.width
+    ahead = [s_now[0] > s_now[i] for i in range(n_cars)]
+    bar = tqdm(total=round(laps * line.length), desc="race (RTI)", unit="m",
+               disable=not progress, leave=False)
+    bar_at = 0
+    for k in range(steps):
+        # The ego car: what it sees, the tow it will feel, Algorithm 1.
+        seen = []
+        for i in range(1, n_cars):
+            xi = x[i]
+            n_i = float(line.lateral_error(xi[0], xi[1], s_now[i]))
+            v_i = float(np.hypot(xi[3], xi[4]))
+            seen.append(Opponent(xi[0], xi[1], xi[2], v_i, cars[i].length, cars[i].width,
+                                 predict_along(line, s_now[i], n_i, v_i, N, dt)))
+        alpha_plan = None
+        if drafting and planner.main._z_prev is not None and seen:
+            planned = planner.main._shifted(planner.main._z_prev, x[0])
+            X = planned[:planner.main._n_x].reshape(N + 1, -1)
+            forecasts = [o.forecast(N, dt) for o in seen]
+            alpha_plan = np.array([tow_factor(X[j], [f[j] for f in forecasts], car.length,
+                                              drafting_params) for j in range(N)])
+        t0 = time.perf_counter()
+        decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
+                                alpha_cd=alpha_plan)
+        solve_s.append(time.perf_counter() - t0)
+        plan = decision.plan
+        success.append(plan.success)
+        retried.append(plan.retried)
+        directions.append(decision.direction)
+        statuses.append(plan.status)
+        u = [plan.u if plan.success or k > 0 else np.zeros(2)]
+        for i in range(1, n_cars):
+            u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
+                                        float(u_prev[i][0]), dt))
+        # Physics: everyone moves, with the tow of the car ahead.
+        x_next = []
+        for i in range(n_cars):
+            others = [x[j] for j in range(n_cars) if j != i]
+            a_cd = tow_factor(x[i], others, cars[i].length, drafting_params) if drafting else 1.0
+            tows[i].append(a_cd)
+            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd)).ravel())
+            inputs[i].append(u[i])
+        for i in range(n_cars):
+            s_now[i] = float(line.project(x_next[i][0], x_next[i][1], iterations=4,
+                                          s_guess=s_now[i] + x[i][3] * dt))
+            states[i].append(x_next[i])
+            s_log[i].append(s_now[i])
+        x, u_prev = x_next, u
+        # Bookkeeping: track limits (ego), collisions, order changes, laps.
+        violations += _over_the_edge(track, x[0], half)
+        corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
+        for i in range(n_cars):
+            for j in range(i + 1, n_cars):
+                hit = rectangles_overlap(corners[i], corners[j])
+                if hit and (i, j) not in overlapping:
+                    collisions += 1
+                    overlapping.add((i, j))
+                elif not hit:
+                    overlapping.discard((i, j))
+        for i in range(1, n_cars):
+            now_ahead = s_now[0] > s_now[i]
+            if now_ahead and not ahead[i]:
+                overtakes += 1
+            elif ahead[i] and not now_ahead:
+                passed_by += 1
+            ahead[i] = now_ahead
+        t_now = (k + 1) * dt
+        for i in range(n_cars):
+            lap_t0[i] = _count_laps(lap_times[i], lap_t0[i], s_log[i], t_now, dt,
+                                    line.length)
+        travelled = min(round(s_now[0] - start_s), bar.total)
+        if travelled > bar_at:
+            bar.update(travelled - bar_at)
+            bar_at = travelled
+            bar.set_postfix(laps=len(lap_times[0]), overtakes=overtakes, refresh=False)
+        if len(lap_times[0]) >= laps or not np.all(np.isfinite(x[0])):
+            break
+        if stop is not None and stop(s_now):
+            break
+    bar.close()
+    planner.close()
+    return RaceLog(t=np.arange(len(states[0])) * dt, states=np.array(states),
+                   s=np.array(s_log), inputs=np.array(inputs), alpha_cd=np.array(tows),
+                   solve_s=np.array(solve_s), success=np.array(success, dtype=bool),
+                   retried=np.array(retried, dtype=bool), directions=directions,
+                   statuses=statuses, lap_times=lap_times, collisions=collisions,
+                   track_limit_violations=violations, overtakes=overtakes,
+                   passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
+                   extra={"side_switches": planner.switches, "planner_build_s": build_s,
+                          "line_length": line.length})
