@@ -12,8 +12,14 @@ Configurations:
 - ``tuned``: the planner's defaults (``NMPCOptions()``): the Euler-curvature Hessian with
   an exact-Hessian retry, shifted multipliers, a small fixed barrier.
 - ``generated``: ``tuned`` with the derivatives compiled from CasADi's C code.
+- ``rti``: the real-time iteration of :mod:`racing_lib.rti` (one QP per control step,
+  qrqp, with the same compiled derivatives), driven by :func:`racing_lib.rti.race`, the
+  simulator's loop on RTI planners. Its record also has the lap time's difference from
+  the default configuration's in per cent (``lap_time_vs_default_pct``).
 
-The real-time iteration of issue 6 is not built yet; the record says so.
+Timings are wall-clock on whatever else the machine is doing: the configurations run
+one after the other in one process, so a ratio between them is fairer than any single
+number.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib import rti
 from racing_lib.nmpc import NMPCOptions
 from racing_lib.params import av21
 from racing_lib.raceline import optimise
@@ -33,14 +40,26 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "paper": {"hessian": "exact", "tuned": False},
     "tuned": {},
     "generated": {"codegen": True},
+    "rti": {"codegen": True},
 }
+REAL_TIME = {"rti"}  # configurations driven by the real-time iteration
 DEFAULT = "tuned"
-MISSING = {"rti": "the real-time iteration (one QP per step) is not built yet (issue 6)"}
+MISSING: dict[str, str] = {}
 
 
 def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
-        max_time: float | None = None, progress: bool = False) -> dict[str, Any]:
-    """Run each configuration on the scenario; the ``racing-lib bench`` record."""
+        max_time: float | None = None, progress: bool = False,
+        per_step: bool = False) -> dict[str, Any]:
+    """Run each configuration on the scenario; the ``racing-lib bench`` record.
+
+    Args:
+        configs: names of :data:`CONFIGS`, run one after the other.
+        track_name: the track (a built-in name or a CSV file).
+        max_time: simulated time limit [s] (None: until the lap is done).
+        progress: show a progress bar per configuration.
+        per_step: also record every step's solve time [ms] and status, in order
+            (``solve_ms``, ``status_per_step``), e.g. for a histogram.
+    """
     unknown = [c for c in configs if c not in CONFIGS]
     if unknown:
         raise ValueError(f"unknown configuration(s) {unknown}; known: {list(CONFIGS)}")
@@ -50,8 +69,9 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
     results: dict[str, Any] = {}
     for name in configs:
         options = NMPCOptions(max_opponents=1, **CONFIGS[name])
-        log = race(line, track, car, [OpponentSpec(gap=40.0, speed_fraction=0.85)], laps=1,
-                   options=options, max_time=max_time, progress=progress)
+        drive = rti.race if name in REAL_TIME else race
+        log = drive(line, track, car, [OpponentSpec(gap=40.0, speed_fraction=0.85)], laps=1,
+                    options=options, max_time=max_time, progress=progress)
         ms = 1e3 * log.solve_s
         summary = log.summary()
         results[name] = {
@@ -70,12 +90,21 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
             "steps": summary["solves"],
             "planner_build_s": round(float(log.extra["planner_build_s"]), 1),
         }
+        if per_step:
+            results[name]["solve_ms"] = [round(float(t), 3) for t in ms]
+            results[name]["status_per_step"] = list(log.statuses)
     record: dict[str, Any] = {"track": track.name, "scenario": "one lap, one opponent at "
                               "85 % of the raceline speed starting 40 m ahead",
                               "configurations": results, "missing": MISSING}
     if DEFAULT in results:
         record["solve_ms_median"] = results[DEFAULT]["solve_ms_median"]
         record["solve_ms_p95"] = results[DEFAULT]["solve_ms_p95"]
+    lap_default = results.get(DEFAULT, {}).get("lap_time_s")
+    for name in REAL_TIME & set(results):
+        lap = results[name]["lap_time_s"]
+        results[name]["lap_time_vs_default_pct"] = (
+            None if lap is None or lap_default is None
+            else round(100.0 * (lap - lap_default) / lap_default, 3))
     if "paper" in results:
         base = results["paper"]["solve_ms_median"]
         record["speedup_vs_paper"] = {name: round(base / r["solve_ms_median"], 2)

@@ -185,8 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", metavar="race.html")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
-    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated"],
-                   help="configurations (racing_lib.bench.CONFIGS)")
+    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated", "rti"],
+                   help="configurations (racing_lib.bench.CONFIGS; rti: the real-time "
+                        "iteration, one QP per step)")
     p.add_argument("--track", default="road", metavar="NAME|FILE")
     p.add_argument("--max-time", type=float, default=None,
                    help="stop each run after this many simulated seconds")

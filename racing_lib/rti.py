@@ -54,7 +54,13 @@ from racing_lib.nmpc import (
     compiled_derivatives,
     predict_along,
 )
-from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
+from racing_lib.overtaking import (
+    Decision,
+    OvertakingOptions,
+    OvertakingPlanner,
+    closest_in_vicinity,
+    detected,
+)
 from racing_lib.params import DraftingParams, VehicleParams
 from racing_lib.raceline import Raceline
 from racing_lib.simulation import (
@@ -95,6 +101,15 @@ class RTIOptions:
             an active-set method, now and then stalls on a degenerate active set at
             full throttle); counted as a retry (:attr:`Planner.retries`, the plan's
             ``retried``). None: a failed QP is a failure at once.
+        full_solve_near_target: in :class:`RTIOvertakingPlanner`, solve the full NLP
+            (the parent's IPOPT, warm-started) while Algorithm 1 has a target, i.e.
+            while the plan comes within T_d of an opponent. Directly behind a car the
+            plan sits on a saddle: passing on either side is cheaper, but the
+            convexified model has lost the negative curvature that says so and one
+            step per control step does not leave the saddle (on the road course the
+            RTI alone followed the opponent for a whole straight).
+        convexify: how a stage block's negative eigenvalues are made positive: "clip"
+            (to ``eigen_floor``) or "mirror" (their magnitude).
         iterations: SQP steps per control step (1: the real-time iteration).
         eigen_floor: smallest eigenvalue kept in each stage block of the Hessian [-]
             (in the units of the cost per unit of the variables squared); a floor above
@@ -107,6 +122,8 @@ class RTIOptions:
     qpsol: str = "qrqp"
     qpsol_options: dict[str, Any] = field(default_factory=dict)
     backup_qpsol: str | None = "proxqp"
+    convexify: str = "clip"
+    full_solve_near_target: bool = True
     iterations: int = 1
     eigen_floor: float = 1e-4
     max_violation: float = 1e-3
@@ -115,6 +132,8 @@ class RTIOptions:
         for name in (self.qpsol, self.backup_qpsol or self.qpsol):
             if name not in QP_SOLVERS:
                 raise ValueError(f"RTIOptions: QP solvers are {QP_SOLVERS}, got {name!r}")
+        if self.convexify not in ("clip", "mirror"):
+            raise ValueError(f"RTIOptions.convexify: 'clip' or 'mirror', got {self.convexify!r}")
         if self.iterations < 1 or self.eigen_floor <= 0 or self.max_violation <= 0:
             raise ValueError("RTIOptions: iterations >= 1, eigen_floor > 0 and "
                              "max_violation > 0 needed")
@@ -188,6 +207,7 @@ class RTIPlanner(Planner):
         super().__init__(line, track, car, options, share)
         self.rti = rti or RTIOptions()
         self.qp_solves = 0  # SQP steps taken (the rest of .solves were IPOPT solves)
+        self.full_solve = False  # set by the caller: the next solves are IPOPT's
         shared = getattr(share, "_qps", None) if isinstance(share, RTIPlanner) else None
         if shared is not None and share is not None and share.rti != self.rti:
             raise ValueError("an RTI planner can share the QPs of one with the same "
@@ -203,6 +223,12 @@ class RTIPlanner(Planner):
         self._speed_ext = np.r_[line.speed, line.speed[0]]
         self._room_left_ext = np.r_[self._room_left, self._room_left[0]]
         self._room_right_ext = np.r_[self._room_right, self._room_right[0]]
+        # The parent's shifts of a plan and its multipliers are permutations: found once
+        # by shifting the indices themselves, then applied by indexing.
+        n_z = self._n_x + self._n_u + 2 * (self.options.horizon + 1)
+        self._perm_x = Planner._shifted_lam_x(self, np.arange(n_z, dtype=float)).astype(int)
+        self._perm_g = Planner._shifted_lam_g(self, np.arange(self.lbg.size,
+                                                             dtype=float)).astype(int)
         self._qp(0)
 
     @property
@@ -252,7 +278,7 @@ class RTIPlanner(Planner):
                                  [f, ca.gradient(f, z), g, ca.jacobian(g, z),
                                   hess(z, p, 1.0, lam_g)], names_in, names_out)
         convexify = _Convexify(derivs.sparsity_out(4), self.options.horizon, self._n_x,
-                               self._n_u, self.rti.eigen_floor)
+                               self._n_u, self.rti.eigen_floor, self.rti.convexify == "mirror")
         a_sparsity = derivs.sparsity_out(3)
 
         def conic(name: str, extra: dict[str, Any]) -> ca.Function:
@@ -280,7 +306,8 @@ class RTIPlanner(Planner):
         """One SQP step from the shifted previous plan (see :meth:`Planner.solve` for
         the arguments); the parent's IPOPT solve when there is no previous plan with
         multipliers to iterate from, or when ``guess`` is given."""
-        if guess is not None or self._z_prev is None or self._lam_prev is None:
+        if (self.full_solve or guess is not None or self._z_prev is None
+                or self._lam_prev is None):
             plan = super().solve(state, s0, u_prev, opponents, alpha_cd, guess)
             self._s_prev, self._s_for = plan.s, self._z_prev
             return plan
@@ -297,7 +324,7 @@ class RTIPlanner(Planner):
         if self._s_for is z_prev and self._s_prev is not None:
             # The previous plan's own projections, one stage on: no new projection needed.
             s_prev = self._s_prev
-            s_guess = np.r_[s0, s_prev[2:], 2 * s_prev[-1] - s_prev[-2]]
+            s_guess = np.concatenate(([s0], s_prev[2:], [2 * s_prev[-1] - s_prev[-2]]))
         else:  # the warm start was set from outside (Algorithm 1's winning candidate)
             s_guess = self._s_guess(z0, s0)
         p = self._parameters(state, u_prev, s_guess, alpha_cd, opponents)
@@ -379,6 +406,21 @@ class RTIPlanner(Planner):
                 ok, status = False, f"{status} (violation {violation:.2g})"
         return dz, q.res, status, ok
 
+    def _shifted(self, z: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """:meth:`Planner._shifted` by indexing (the same numbers)."""
+        out = z[self._perm_x]
+        N, nx = self.options.horizon, self._n_x
+        u_last = out[nx + N_CONTROLS * (N - 1):nx + N_CONTROLS * N]
+        out[N_STATES * N:nx] = self._step_numeric(z[N_STATES * N:nx], u_last)
+        out[:N_STATES] = state
+        return out
+
+    def _shifted_lam_x(self, lam: np.ndarray) -> np.ndarray:
+        return lam[self._perm_x]
+
+    def _shifted_lam_g(self, lam: np.ndarray) -> np.ndarray:
+        return lam[self._perm_g]
+
     def _step_numeric(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         # The parent's RK4 step, through a buffer (it is in every shift of the plan).
         if self._step_buffer is None:
@@ -396,7 +438,7 @@ class RTIPlanner(Planner):
         order for all points (the same numbers; a third of the time)."""
         line, n, h = self.line, len(s), 1.0
         ss = np.mod(s, line.length)
-        at = np.r_[ss, np.mod(ss + h, line.length), np.mod(ss - h, line.length)]
+        at = np.concatenate((ss, np.mod(ss + h, line.length), np.mod(ss - h, line.length)))
         c0, c1, c2 = line._spline(ss), line._spline(at, 1), line._spline(at, 2)
         kappa = (c1[:, 0] * c2[:, 1] - c1[:, 1] * c2[:, 0]) / np.hypot(c1[:, 0], c1[:, 1]) ** 3
         grid = self._grid
@@ -429,9 +471,10 @@ class _Convexify:
     gathered through index arrays built once, so a call costs a batched 8 x 8 eigh.
     """
 
-    def __init__(self, upper: ca.Sparsity, horizon: int, n_x: int, n_u: int, floor: float):
+    def __init__(self, upper: ca.Sparsity, horizon: int, n_x: int, n_u: int, floor: float,
+                 mirror: bool = False):
         n = upper.size1()
-        self.floor = floor
+        self.floor, self.mirror = floor, mirror
         blocks = _stage_blocks(n_x, n_u, horizon)
         block_of = np.empty(n, dtype=int)
         for b, idx in enumerate(blocks):
@@ -454,39 +497,56 @@ class _Convexify:
         at = np.full((n, n), -1)
         at[qr, qc] = np.arange(self.nnz)
         self.n = n
-        stage = np.array(blocks[:horizon])  # (N, 8)
-        self.stage, self.last = stage, blocks[horizon]
+        # Stage blocks (x_k, u_k), 8 x 8, and x_N padded to 8 with two dummies (a 1 on
+        # their diagonal): one batched eigh for all of them.
+        stage = np.array(blocks[:horizon] + [np.r_[blocks[horizon], -1, -1]])
+        self.stage = stage
         self.slack = np.concatenate(blocks[horizon + 1:])
-        self.get_stage = at_upper[stage[:, :, None], stage[:, None, :]]
-        self.put_stage = at[stage[:, :, None], stage[:, None, :]].ravel()
-        self.get_last = at_upper[np.ix_(self.last, self.last)]
-        self.put_last = at[np.ix_(self.last, self.last)].ravel()
+        one = nnz + 1  # the slot of v that reads as one
+        get = at_upper[stage[:, :, None], stage[:, None, :]]
+        put = at[stage[:, :, None], stage[:, None, :]]
+        pad = (stage[:, :, None] < 0) | (stage[:, None, :] < 0)
+        get[pad] = nnz
+        put[pad] = self.nnz  # a scratch slot after the real ones
+        pad_diag = (stage < 0)[:, :, None] & np.eye(8, dtype=bool)[None]
+        get[pad_diag] = one
+        self.get_stage, self.put_stage = get, put.ravel()
         self.get_slack, self.put_slack = at_upper[self.slack, self.slack], at[self.slack,
                                                                              self.slack]
         self.put_off_u, self.put_off_l = at[self.off_r, self.off_c], at[self.off_c, self.off_r]
         self.put_diag = at[np.arange(n), np.arange(n)]
+        self._v = np.zeros(nnz + 2)
+        self._v[one] = 1.0
+        self._out = np.zeros(self.nnz + 1)
+        self._diag = np.arange(8)
+
+    def _eig(self, w: np.ndarray) -> np.ndarray:
+        # Clipped: a negative curvature becomes the floor; mirrored: its magnitude.
+        return np.maximum(np.abs(w) if self.mirror else w, self.floor)
 
     def __call__(self, upper: np.ndarray, out: np.ndarray) -> None:
         """The convexified Hessian's nonzeros into ``out``, for the upper-triangle
         nonzeros ``upper``."""
-        v = np.r_[upper, 0.0]
+        v = self._v
+        v[:-2] = upper
         coupling = v[self.off]
-        dominant = (np.bincount(self.off_r, np.abs(coupling), self.n)
-                    + np.bincount(self.off_c, np.abs(coupling), self.n))
-        out[:] = 0.0
-        out[self.put_off_u] = coupling
-        out[self.put_off_l] = coupling
-        out[self.put_diag] = dominant
+        # n + 1 entries: index -1 (a dummy) reads as no coupling.
+        dominant = (np.bincount(self.off_r, np.abs(coupling), self.n + 1)
+                    + np.bincount(self.off_c, np.abs(coupling), self.n + 1))
+        full = self._out
+        full[:] = 0.0
+        full[self.put_off_u] = coupling
+        full[self.put_off_l] = coupling
+        full[self.put_diag] = dominant[:-1]
         B = v[self.get_stage]
-        B[:, np.arange(B.shape[1]), np.arange(B.shape[1])] -= dominant[self.stage]
+        d = self._diag
+        B[:, d, d] -= dominant[self.stage]
         w, q = np.linalg.eigh(B)
-        out[self.put_stage] += ((q * np.maximum(w, self.floor)[:, None, :])
-                                @ np.swapaxes(q, 1, 2)).ravel()
-        B = v[self.get_last] - np.diag(dominant[self.last])
-        w, q = np.linalg.eigh(B)
-        out[self.put_last] += ((q * np.maximum(w, self.floor)) @ q.T).ravel()
-        out[self.put_slack] += np.maximum(v[self.get_slack] - dominant[self.slack],
-                                          self.floor)
+        full[self.put_stage] += ((q * self._eig(w)[:, None, :])
+                                 @ np.swapaxes(q, 1, 2)).ravel()
+        full[self.put_slack] += np.maximum(v[self.get_slack] - dominant[self.slack],
+                                           self.floor)
+        out[:] = full[:-1]
 
 
 class RTIOvertakingPlanner(OvertakingPlanner):
@@ -506,6 +566,27 @@ class RTIOvertakingPlanner(OvertakingPlanner):
         self.rti = rti or RTIOptions()
         ipopt_main = self.main
         self.main = RTIPlanner(line, track, car, self.options, share=ipopt_main, rti=self.rti)
+
+    def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
+             ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
+        """Algorithm 1's step (see :meth:`OvertakingPlanner.step`), with the main
+        planner's full solve while a target is in the vicinity (if the RTI options
+        ask for it)."""
+        main = self.main
+        assert isinstance(main, RTIPlanner)
+        main.full_solve = False
+        if self.rti.full_solve_near_target and main._z_prev is not None:
+            # The same test as Algorithm 1's, on the same shifted plan.
+            x = np.asarray(state, dtype=float).ravel()
+            seen = detected(x, opponents, self.overtaking.sensor_range)
+            seen.sort(key=lambda i: np.hypot(opponents[i].x - x[0], opponents[i].y - x[1]))
+            in_view = [opponents[i] for i in seen[:self.options.max_opponents]]
+            if in_view:
+                planned = main._shifted(main._z_prev, x)
+                xy = planned[:main._n_x].reshape(-1, N_STATES)[:self.options.horizon, :2]
+                main.full_solve = closest_in_vicinity(
+                    xy, in_view, self.options.dt, self.overtaking.vicinity) is not None
+        return super().step(state, s0, u_prev, opponents, ids, alpha_cd)
 
     def _candidate_planner(self, side: str) -> Planner:
         if side not in self._candidates:

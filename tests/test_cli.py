@@ -115,5 +115,5 @@ def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, mo
     tuned = result["configurations"]["tuned"]
     assert result["solve_ms_median"] == tuned["solve_ms_median"]
     assert tuned["steps"] == 25 and sum(tuned["statuses"].values()) == 25
-    assert "rti" in result["missing"]
+    assert result["missing"] == {}  # the real-time iteration is built (issue 6)
     assert result["speedup_vs_paper"]["paper"] == 1.0

@@ -139,3 +139,14 @@ def test_bad_rti_options_are_refused():
         rti.RTIOptions(qpsol="simplex")
     with pytest.raises(ValueError, match="iterations"):
         rti.RTIOptions(iterations=0)
+
+
+def test_the_indexed_shifts_are_the_planners(setup):
+    track, line = setup
+    planner = rti.RTIPlanner(line, track, CAR, OPT)
+    _advance(planner, line, 2)
+    z, (lam_x, lam_g) = planner._z_prev, planner._lam_prev
+    state = planner._z_prev[6:12] + 0.01
+    assert np.allclose(planner._shifted(z, state), Planner._shifted(planner, z, state))
+    assert np.array_equal(planner._shifted_lam_x(lam_x), Planner._shifted_lam_x(planner, lam_x))
+    assert np.array_equal(planner._shifted_lam_g(lam_g), Planner._shifted_lam_g(planner, lam_g))
