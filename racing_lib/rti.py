@@ -403,7 +403,7 @@ class RTIPlanner(Planner):
             violation = max(float(np.max(a["lba"] - row)), float(np.max(row - a["uba"])),
                             float(np.max(a["lbx"] - dz)), float(np.max(dz - a["ubx"])), 0.0)
             if violation > self.rti.max_violation:
-                ok, status = False, f"{status} (violation {violation:.2g})"
+                ok, status = False, f"{status} but the linearised rows are violated"
         return dz, q.res, status, ok
 
     def _shifted(self, z: np.ndarray, state: np.ndarray) -> np.ndarray:
