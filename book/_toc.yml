@@ -16,6 +16,7 @@ parts:
       - file: notebooks/04_raceline
       - file: notebooks/05_cost_terms
       - file: notebooks/06_overtaking
+      - file: notebooks/09_real_time
   - caption: Notes
     chapters:
       - file: errata
