@@ -18,19 +18,36 @@ previous plan shifted one step on (Diehl's real-time iteration):
   below (``eigen_floor``). A convex QP has one solution, which any QP solver finds.
 - The gradient, the constraint Jacobian and the Hessian are the NLP's own (compiled C
   with ``NMPCOptions.codegen``, the same library as the ``generated`` IPOPT).
-- The QP is solved by a CasADi conic solver (``qpsol``; ``qrqp`` is bundled, sparse and
-  active-set) warm-started with the shifted multipliers; the full step is taken.
+- The QP is solved by a CasADi conic solver (``qpsol``; ``qrqp``, bundled, sparse and
+  active-set) warm-started with the shifted multipliers; the full step is taken. When
+  ``qrqp`` fails, or returns a step that violates the linearised constraints, the same
+  QP goes to ``proxqp`` (``backup_qpsol``), counted as a retry.
 - The first solve, every solve from a given initial trajectory (Algorithm 1's two
-  candidates) and the one after a failure are the parent's full IPOPT solve: a good
-  linearisation point to iterate from.
+  candidates), the one after a failure and, in :class:`RTIOvertakingPlanner`, the steps
+  in which Algorithm 1 has a target are the parent's full IPOPT solve. Directly behind a
+  car the plan sits on a saddle that one convexified step per control step does not
+  leave (see :class:`RTIOptions`).
+- Everything numeric goes through CasADi Function buffers on preallocated numpy arrays:
+  converting arrays to CasADi matrices costs about 0.1 us per number, more than the
+  compiled derivatives.
 
-A QP that fails (its own status, or a non-finite or infeasible step) is a counted
-failure (:attr:`Planner.failures`) and the shifted previous plan is applied, exactly as
-for a failed IPOPT solve. Each step's status is the QP's, read from the solve that made
-it.
+A QP that fails with both solvers (their status, or a non-finite or infeasible step) is
+a counted failure (:attr:`Planner.failures`) and the shifted previous plan is applied,
+exactly as for a failed IPOPT solve; the next step is a full solve. Each step's status
+is the QP's, ``RTI_`` and the solver's return status, read from the buffer of the solve
+that made it (``"a -> b"`` when the second solver took over).
 
-:func:`race` is :func:`racing_lib.simulation.race` with the ego car's Algorithm 1 run on
-RTI planners (the simulator has no hook for another planner class).
+Measured on the road course (one lap, one opponent, ``racing-lib bench``, 2 cores shared
+with other work): median 1.8 ms, p95 11 ms per step, lap time 0.008 % from the full
+solve's; 1708 of 1793 steps were one QP. Other QP solvers on the same QPs (the first
+10 s of a lap without opponents, median per step): ``osqp`` 48 ms (often at its
+iteration limit), ``proxqp`` 17 ms and ``daqp`` 21 ms (neither failed), ``qpoases``
+about 40 ms (measured before the buffers). ``hpipm`` needs the variables
+and constraints in stage order with only states and inputs; the slacks of stage N and
+the steering-rate rows (which link u_{k-1} and u_k) would need an augmented state.
+
+:func:`race` is :func:`racing_lib.simulation.race` with the ego car's Algorithm 1 on RTI
+planners (the simulator has no argument for another planner).
 """
 
 from __future__ import annotations
