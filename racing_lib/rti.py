@@ -85,10 +85,11 @@ from racing_lib.simulation import (
     RaceLog,
     _count_laps,
     _over_the_edge,
+    car_ahead,
     car_corners,
     rectangles_overlap,
     start_state,
-    tow_factor,
+    tow_factors,
 )
 from racing_lib.track import Track
 from racing_lib.tracking import LineFollower
@@ -655,6 +656,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     inputs: list[list[np.ndarray]] = [[] for _ in cars]
     tows: list[list[float]] = [[] for _ in cars]
     solve_s, success, retried, directions, statuses = [], [], [], [], []
+    iterations = []
     lap_times: list[list[float]] = [[] for _ in cars]
     lap_t0 = [0.0] * n_cars
     u_prev = [np.zeros(2) for _ in cars]
@@ -662,25 +664,27 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     collisions = violations = overtakes = passed_by = 0
     half = 0.5 * car.width
     ahead = [s_now[0] > s_now[i] for i in range(n_cars)]
-    bar = tqdm(total=round(laps * line.length), desc="race (RTI)", unit="m",
-               disable=not progress, leave=False)
+    reach = [np.hypot(c.length, c.width) for c in cars]  # the rectangles' diagonals
+    bar = tqdm(total=round(laps * line.length), desc="race (RTI)", unit="m", disable=not progress,
+               leave=False)
     bar_at = 0
     for k in range(steps):
         # The ego car: what it sees, the tow it will feel, Algorithm 1.
+        now = np.array(x)
+        lateral = np.asarray(line.lateral_error(now[:, 0], now[:, 1], np.array(s_now))).tolist()
+        speeds = np.hypot(now[:, 3], now[:, 4]).tolist()
         seen = []
         for i in range(1, n_cars):
             xi = x[i]
-            n_i = float(line.lateral_error(xi[0], xi[1], s_now[i]))
-            v_i = float(np.hypot(xi[3], xi[4]))
-            seen.append(Opponent(xi[0], xi[1], xi[2], v_i, cars[i].length, cars[i].width,
-                                 predict_along(line, s_now[i], n_i, v_i, N, dt)))
+            seen.append(Opponent(xi[0], xi[1], xi[2], speeds[i], cars[i].length,
+                                 cars[i].width,
+                                 predict_along(line, s_now[i], lateral[i], speeds[i], N, dt)))
         alpha_plan = None
         if drafting and planner.main._z_prev is not None and seen:
             planned = planner.main._shifted(planner.main._z_prev, x[0])
             X = planned[:planner.main._n_x].reshape(N + 1, -1)
-            forecasts = [o.forecast(N, dt) for o in seen]
-            alpha_plan = np.array([tow_factor(X[j], [f[j] for f in forecasts], car.length,
-                                              drafting_params) for j in range(N)])
+            forecasts = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
+            alpha_plan = tow_factors(X[:N], forecasts, car.length, drafting_params)
         t0 = time.perf_counter()
         decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
                                 alpha_cd=alpha_plan)
@@ -688,23 +692,28 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         plan = decision.plan
         success.append(plan.success)
         retried.append(plan.retried)
+        iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
         u = [plan.u if plan.success or k > 0 else np.zeros(2)]
         for i in range(1, n_cars):
             u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
-                                        float(u_prev[i][0]), dt))
+                                        float(u_prev[i][0]), dt,
+                                        ahead=car_ahead(i, s_now, lateral, speeds, cars)))
         # Physics: everyone moves, with the tow of the car ahead.
+        a_cd = np.ones(n_cars)
+        if drafting and n_cars > 1:
+            others = np.stack([np.delete(now, i, axis=0) for i in range(n_cars)])
+            a_cd = tow_factors(now, others, [c.length for c in cars], drafting_params)
         x_next = []
         for i in range(n_cars):
-            others = [x[j] for j in range(n_cars) if j != i]
-            a_cd = tow_factor(x[i], others, cars[i].length, drafting_params) if drafting else 1.0
-            tows[i].append(a_cd)
-            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd)).ravel())
+            tows[i].append(float(a_cd[i]))
+            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd[i])).ravel())
             inputs[i].append(u[i])
+        moved = np.array(x_next)
+        s_now = np.asarray(line.project(moved[:, 0], moved[:, 1], iterations=4,
+                                        s_guess=np.array(s_now) + now[:, 3] * dt)).tolist()
         for i in range(n_cars):
-            s_now[i] = float(line.project(x_next[i][0], x_next[i][1], iterations=4,
-                                          s_guess=s_now[i] + x[i][3] * dt))
             states[i].append(x_next[i])
             s_log[i].append(s_now[i])
         x, u_prev = x_next, u
@@ -713,7 +722,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
-                hit = rectangles_overlap(corners[i], corners[j])
+                far = np.hypot(*(moved[i, :2] - moved[j, :2])) > 0.5 * (reach[i] + reach[j])
+                hit = not far and rectangles_overlap(corners[i], corners[j])
                 if hit and (i, j) not in overlapping:
                     collisions += 1
                     overlapping.add((i, j))
@@ -744,7 +754,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     return RaceLog(t=np.arange(len(states[0])) * dt, states=np.array(states),
                    s=np.array(s_log), inputs=np.array(inputs), alpha_cd=np.array(tows),
                    solve_s=np.array(solve_s), success=np.array(success, dtype=bool),
-                   retried=np.array(retried, dtype=bool), directions=directions,
+                   retried=np.array(retried, dtype=bool),
+                   iterations=np.array(iterations, dtype=int), directions=directions,
                    statuses=statuses, lap_times=lap_times, collisions=collisions,
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
