@@ -403,7 +403,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
          drafting_params: DraftingParams | None = None, start_s: float = 0.0,
          plant_substeps: int = 2, max_time: float | None = None,
          progress: bool = False,
-         stop: Callable[[list[float]], bool] | None = None) -> RaceLog:
+         stop: Callable[[list[float]], bool] | None = None,
+         planner: OvertakingPlanner | None = None) -> RaceLog:
     """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
 
     Every car is the same model (each with its own parameters), integrated with
@@ -411,13 +412,16 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     of the car ahead (:func:`tow_factor`), and the ego planner is told the tow it will
     feel along its plan. The race ends when the ego car has done ``laps`` laps.
     Collisions are counted as new overlaps of the cars' rectangles. ``stop`` ends the
-    race early when it returns True for the cars' unwrapped arc lengths.
+    race early when it returns True for the cars' unwrapped arc lengths. ``planner``: the
+    ego car's Algorithm 1 (default: an :class:`OvertakingPlanner` built from the
+    arguments; e.g. :class:`racing_lib.rti.RTIOvertakingPlanner`).
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
     dt, N = options.dt, options.horizon
     build_t0 = time.perf_counter()
-    planner = OvertakingPlanner(line, track, car, options, overtaking)
+    if planner is None:
+        planner = OvertakingPlanner(line, track, car, options, overtaking)
     planner.main.build_all()
     build_s = time.perf_counter() - build_t0
     wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
