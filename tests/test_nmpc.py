@@ -126,3 +126,53 @@ def test_a_missed_deadline_is_a_counted_failure_with_the_shifted_plan(setup):
     assert "Time" in plan.status or "time" in plan.status  # IPOPT's wall-time exit
     # The applied input is the last plan's second one (the plan shifted by one step).
     assert np.allclose(plan.u, good.inputs[1])
+
+
+def test_compiled_derivatives_give_the_interpreted_plan(setup, tmp_path, monkeypatch):
+    """codegen=True: build_all generates the C code, gcc compiles it into the cache and
+    the solve matches the interpreted one; a second planner loads the cached library."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler on this machine")
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    track, line = setup
+    x0 = start_state(line, speed=30.0)
+    plain = Planner(line, track, CAR, NMPCOptions(max_opponents=0)).solve(x0, 0.0)
+    compiled = Planner(line, track, CAR, NMPCOptions(max_opponents=0, codegen=True))
+    compiled.build_all()
+    libraries = list((tmp_path / "nmpc").glob("*.so"))
+    assert len(libraries) == 1
+    plan = compiled.solve(x0, 0.0)
+    assert plan.success and plain.success
+    assert np.allclose(plan.states, plain.states, atol=1e-5)
+    again = Planner(line, track, CAR, NMPCOptions(max_opponents=0, codegen=True))
+    again.build_all()
+    assert list((tmp_path / "nmpc").glob("*.so")) == libraries
+
+
+def test_a_compiler_error_is_raised_with_its_message(tmp_path):
+    import shutil
+
+    from racing_lib.nmpc import compile_libraries
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler on this machine")
+    broken = tmp_path / "broken.c"
+    broken.write_text("this is not C\n")
+    with pytest.raises(RuntimeError, match="gcc failed on broken.so"):
+        compile_libraries([(tmp_path / "broken.so", broken)])
+    assert not (tmp_path / "broken.so").exists()
+
+
+def test_without_a_compiler_codegen_stays_interpreted(setup, monkeypatch, caplog):
+    from racing_lib import nmpc
+
+    monkeypatch.setenv("CC", "no-such-compiler-here")
+    monkeypatch.setitem(nmpc._WARNED, "compiler", False)
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, codegen=True))
+    with caplog.at_level("WARNING", logger="racing_lib.nmpc"):
+        planner.build_all()
+    assert "no C compiler" in caplog.text
+    assert planner.solve(start_state(line, speed=30.0), 0.0).success
