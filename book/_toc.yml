@@ -17,6 +17,7 @@ parts:
       - file: notebooks/05_cost_terms
       - file: notebooks/06_overtaking
       - file: notebooks/07_drafting_in_traffic
+      - file: notebooks/08_the_race
       - file: notebooks/09_real_time
   - caption: Notes
     chapters:
