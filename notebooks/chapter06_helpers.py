@@ -21,10 +21,13 @@ def run_scenario(track_name: str, scenario: Any, memory: bool = True) -> dict[st
         memory: Algorithm 1's direction memory (``OvertakingOptions.memory``).
 
     Returns:
-        The record of ``run_overtake`` without its log, plus ``track`` and the ego car's
-        and the opponent's arc lengths over time (``s_ego``, ``s_opp`` [m]) and the
-        chosen directions per step. The raceline is read from the disk cache of
-        :func:`racing_lib.raceline.optimise` (the notebook computes it first).
+        The record of ``run_overtake`` without its log, plus ``track``, the ego car's
+        and the opponent's arc lengths over time (``s_ego``, ``s_opp`` [m]), their states
+        ``states`` ((2, n, 5): x, y, phi, v_x, v_y), and the chosen directions and IPOPT
+        statuses per step. Algorithm 1 runs with the library's defaults
+        (:class:`racing_lib.overtaking.OvertakingOptions`), the memory as given. The
+        raceline is read from the disk cache of :func:`racing_lib.raceline.optimise`
+        (the notebook computes it first).
     """
     from racing_lib import params, raceline
     from racing_lib.nmpc import NMPCOptions
@@ -36,9 +39,9 @@ def run_scenario(track_name: str, scenario: Any, memory: bool = True) -> dict[st
     track = load(track_name)
     line = raceline.optimise(track, car, "mintime")
     result = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1),
-                          OvertakingOptions(vicinity=15.0, sensor_range=120.0,
-                                            side_factor=2.0, memory=memory))
+                          OvertakingOptions(memory=memory))
     log = result.pop("log")
     result.update(track=track_name, s_ego=log.s[0], s_opp=log.s[1],
-                  directions=list(log.directions), max_solve_s=float(log.solve_s.max()))
+                  states=log.states[:2, :, :5], directions=list(log.directions),
+                  statuses=list(log.statuses), max_solve_s=float(log.solve_s.max()))
     return result
