@@ -42,8 +42,9 @@ TOC_ARGS = $(if $(ALLOW_MISSING_CHAPTERS),--toc $(abspath $(PARTIAL_TOC)),)
 # pytest: each run writes a JUnit report; `make test` sums them up at the end.
 REPORTS ?= build/test-reports
 PYTEST_ARGS ?=
-# nbval: the longest a single notebook cell may run [s].
-NBVAL_CELL_TIMEOUT ?= 900
+# nbval: the longest a single notebook cell may run [s] (chapter 6 waits for its
+# background batch of passes in one cell).
+NBVAL_CELL_TIMEOUT ?= 1800
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 
 .PHONY: help venv lint unit notebooks nbval book book-strict book-assets book-toc \
