@@ -671,12 +671,9 @@ class Planner:
             guess: an initial trajectory (``z`` layout) instead of the shifted last plan.
         """
         opt = self.options
-        N = opt.horizon
-        state = np.asarray(state, dtype=float).ravel()
-        u_prev = np.asarray(u_prev, dtype=float).ravel()
-        opponents = list(opponents or [])[:opt.max_opponents]
+        state, u_prev, opponents, alpha_cd = self._arguments(state, u_prev, opponents,
+                                                             alpha_cd)
         problem = self._problem(len(opponents))
-        alpha_cd = np.ones(N) if alpha_cd is None else np.asarray(alpha_cd, float).ravel()
         if guess is not None:
             z0 = np.asarray(guess, dtype=float)
         elif self._z_prev is not None:
@@ -734,6 +731,19 @@ class Planner:
                               float(sol["f"]))
         plan.retried = retried
         return plan
+
+    def _arguments(self, state: Any, u_prev: Any, opponents: list[Opponent] | None,
+                   alpha_cd: Any) -> tuple[np.ndarray, np.ndarray, list[Opponent],
+                                           np.ndarray]:
+        """:meth:`solve`'s arguments as arrays: the opponents cut to ``max_opponents``,
+        alpha_cd 1 (no tow) at every stage when not given."""
+        opt = self.options
+        state = np.asarray(state, dtype=float).ravel()
+        u_prev = np.asarray(u_prev, dtype=float).ravel()
+        opponents = list(opponents or [])[:opt.max_opponents]
+        alpha_cd = (np.ones(opt.horizon) if alpha_cd is None
+                    else np.asarray(alpha_cd, float).ravel())
+        return state, u_prev, opponents, alpha_cd
 
     def _plan(self, problem: _Problem, z: np.ndarray, p: np.ndarray, s_guess: np.ndarray,
               success: bool, status: str, elapsed: float, iterations: int,

@@ -319,11 +319,9 @@ class RTIPlanner(Planner):
         t0 = time.perf_counter()
         opt = self.options
         N = opt.horizon
-        state = np.asarray(state, dtype=float).ravel()
-        u_prev = np.asarray(u_prev, dtype=float).ravel()
-        opponents = list(opponents or [])[:opt.max_opponents]
+        state, u_prev, opponents, alpha_cd = self._arguments(state, u_prev, opponents,
+                                                             alpha_cd)
         qp = self._qp(len(opponents))
-        alpha_cd = np.ones(N) if alpha_cd is None else np.asarray(alpha_cd, float).ravel()
         z_prev = self._z_prev
         z0 = self._shifted(z_prev, state)
         if self._s_for is z_prev and self._s_prev is not None:
