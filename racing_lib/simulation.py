@@ -404,7 +404,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
          plant_substeps: int = 2, max_time: float | None = None,
          progress: bool = False,
          stop: Callable[[list[float]], bool] | None = None,
-         planner: OvertakingPlanner | None = None) -> RaceLog:
+         planner: OvertakingPlanner | None = None,
+         start_speed: float | None = None) -> RaceLog:
     """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
 
     Every car is the same model (each with its own parameters), integrated with
@@ -414,7 +415,11 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     Collisions are counted as new overlaps of the cars' rectangles. ``stop`` ends the
     race early when it returns True for the cars' unwrapped arc lengths. ``planner``: the
     ego car's Algorithm 1 (default: an :class:`OvertakingPlanner` built from the
-    arguments; e.g. :class:`racing_lib.rti.RTIOvertakingPlanner`).
+    arguments; e.g. :class:`racing_lib.rti.RTIOvertakingPlanner`). ``start_speed``: the
+    ego car's start speed as a fraction of the raceline's (default: the planner's speed
+    ceiling ``options.speed_margin``; a car started faster than its ceiling in a braking
+    zone, where the raceline already brakes at the tyres' limit, can never get under it,
+    and the plan drifts off the line to project where the ceiling is higher).
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
@@ -429,7 +434,11 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     plants = [model(c).step_function(dt, plant_substeps) for c in cars]
     drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
                         for i, spec in enumerate(opponents)]
-    x = [start_state(line, start_s)]
+    ego_fraction = options.speed_margin if start_speed is None else start_speed
+    if not 0 < ego_fraction <= 1.5:
+        raise ValueError(f"race: start_speed must be in (0, 1.5] of the raceline's speed, "
+                         f"got {ego_fraction}")
+    x = [start_state(line, start_s, speed=ego_fraction * float(line.speed_at(start_s)))]
     s_now = [start_s]
     for spec in opponents:
         s_i = start_s + spec.gap
