@@ -19,6 +19,9 @@ parts:
       - file: notebooks/07_drafting_in_traffic
       - file: notebooks/08_the_race
       - file: notebooks/09_real_time
+  - caption: Reproduction
+    chapters:
+      - file: notebooks/10_reproducibility
   - caption: Notes
     chapters:
       - file: errata
