@@ -208,3 +208,61 @@ def test_ci_runs_make_test():
     text = run.read_text(encoding="utf-8")
     assert text.startswith("#!/usr/bin/env bash") and "set -euo pipefail" in text
     assert re.search(r"^exec make test\b", text, re.M)
+
+
+# --- README, citation, Binder ---------------------------------------------------------
+
+
+def _bib_entry(text: str, key: str) -> str:
+    """The BibTeX entry ``key`` of ``text``, from its @ to its closing brace."""
+    start = text.index(f"{{{key},")
+    start = text.rindex("@", 0, start)
+    depth = 0
+    for i in range(start, len(text)):
+        depth += {"{": 1, "}": -1}.get(text[i], 0)
+        if depth == 0 and text[i] == "}":
+            return text[start : i + 1]
+    raise ValueError(f"unterminated entry {key}")
+
+
+def test_readme_cites_the_paper_as_references_bib_does():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    bib = (BOOK / "references.bib").read_text(encoding="utf-8")
+    assert _bib_entry(readme, "kalaria2021local") == _bib_entry(bib, "kalaria2021local"), (
+        "README's BibTeX of the paper differs from book/references.bib")
+
+
+def test_citation_cff_describes_this_project_and_the_paper():
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
+    assert cff["cff-version"] == "1.2.0"
+    for key in ("message", "title", "authors", "type", "version", "license"):
+        assert cff.get(key), f"CITATION.cff has no {key}"
+    assert str(cff["version"]) == tomllib.loads(
+        (ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+    paper = next(r for r in cff["references"] if "Global Optimised Path" in r["title"])
+    entry = _bib_entry((BOOK / "references.bib").read_text(encoding="utf-8"),
+                       "kalaria2021local")
+    assert paper["doi"] in entry
+    assert [a["family-names"] for a in paper["authors"]] == re.findall(
+        r"(?:\{|and )\s*([A-Z][a-z]+),", entry)
+    assert any("2109.07105" in i["value"] for i in paper["identifiers"])
+
+
+def test_readme_pictures_are_committed_files():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    pictures = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", readme)
+    assert pictures, "README.md shows no picture"
+    for src in pictures:
+        assert "://" not in src and (ROOT / src).is_file(), f"README picture {src} is missing"
+
+
+def test_binder_uses_the_root_environment_yml(environment):
+    """repo2docker reads binder/ (or .binder/) instead of the root when it exists; the
+    root environment.yml installs the package with `-e .`, which makes repo2docker
+    install it after copying the whole repository."""
+    for folder in ("binder", ".binder"):
+        assert not (ROOT / folder).exists(), (
+            f"{folder}/ would hide the root environment.yml from repo2docker")
+    pip = next(i for i in environment["dependencies"] if isinstance(i, dict))["pip"]
+    assert "-e ." in pip
+    assert "Binder" in (ROOT / "README.md").read_text(encoding="utf-8")
