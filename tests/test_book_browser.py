@@ -6,17 +6,26 @@ built; it sets RACING_LIB_BOOK_HTML to book/_build/html. Without that variable
 
 For every page of book/_toc.yml, Chromium loads the page from file:// with all
 host names unresolvable (so nothing can come from the network), lets its
-scripts run (virtual time) and dumps the DOM. We check:
+scripts run (virtual time) and dumps the DOM. The page it loads is a copy of the
+built page, written beside it for the run, with one probe script added at the end:
+once the page has loaded, the probe records what the browser made of every image
+and clicks the play button of every race player, and writes what it saw into the
+DOM. We check:
   * math: MathJax 3 typeset every math element (mjx-container), without TeX
     errors (mjx-merror); every chapter has some math;
-  * figures: every <img> resolves (a file in the site or a data: image);
-    every chapter has a figure;
+  * figures: every <img> resolves (a file in the site or a data: image) and the
+    browser decoded it (complete, natural width > 0); every chapter has a figure;
   * widgets: on a page with saved widget views, the widget manager rendered
     each view (a widget-subarea holding jupyter-widgets elements);
+  * the race animation (racing_lib.plotting.race_html, chapter 8): the player is
+    there, draws every car, and a click on "play" advances its frames and clock;
+  * links: every link of every built page that points inside the book resolves to
+    a built file, and its #anchor, if any, to an element of that page;
   * no uncaught script error, and no request to the network (Chromium net log);
   * scripts/check_offline.py finds no CDN and no external resource.
 Chromium missing: skipped, with the reason, unless CI is set (then it fails);
-`make browser-check` installs it first when run as root.
+`make browser-check` installs it first when run as root. The link check needs no
+browser and runs whenever the book is built.
 """
 
 from __future__ import annotations
@@ -69,6 +78,60 @@ VOID = {
     "param", "source", "track", "wbr",
 }  # fmt: skip
 CONSOLE_RE = re.compile(r':INFO:CONSOLE[^\]]*\] "(?P<msg>.*)", source: (?P<src>\S*)')
+PROBE_ID = "racing-lib-probe"
+PROBE_PLAY_MS = 3000  # virtual time the race players play before the probe looks again
+# Added at the end of the page's copy. After the load event (and a moment for the
+# page's own scripts) it records every image and, for every race player, the frame
+# and the clock before and after a click on "play"; then it pauses the player and
+# writes the record as JSON into the DOM that --dump-dom prints.
+PROBE_SCRIPT = f"""<script>
+(function () {{
+  function images() {{
+    return Array.from(document.images).map(function (img) {{
+      return {{src: img.getAttribute("src") || "", complete: img.complete,
+               width: img.naturalWidth}};
+    }});
+  }}
+  function player(root) {{
+    var slider = root.querySelector("input.time"), clock = root.querySelector(".clock");
+    var cars = root.querySelectorAll("g.cars polygon");
+    return {{frame: slider ? Number(slider.value) : null,
+             frames: slider ? Number(slider.max) + 1 : null,
+             clock: clock ? clock.textContent : null,
+             cars: cars.length,
+             drawn: Array.from(cars).filter(function (p) {{
+               return (p.getAttribute("points") || "").trim().length > 0; }}).length,
+             button: (root.querySelector("button.play") || {{}}).textContent || null}};
+  }}
+  function write(record) {{
+    var out = document.createElement("script");
+    out.type = "application/json";
+    out.id = "{PROBE_ID}";
+    out.textContent = JSON.stringify(record);
+    document.body.appendChild(out);
+  }}
+  window.addEventListener("load", function () {{
+    setTimeout(function () {{
+      var roots = Array.from(document.querySelectorAll(".racing-lib-race"));
+      var before = roots.map(player);
+      roots.forEach(function (root) {{
+        var button = root.querySelector("button.play");
+        if (button) {{ button.click(); }}
+      }});
+      var playing = roots.map(player);
+      setTimeout(function () {{
+        var after = roots.map(player);
+        roots.forEach(function (root) {{
+          var button = root.querySelector("button.play");
+          if (button && button.textContent === "pause") {{ button.click(); }}
+        }});
+        write({{images: images(), races: roots.map(function (_, i) {{
+          return {{before: before[i], playing: playing[i], after: after[i]}}; }})}});
+      }}, {PROBE_PLAY_MS});
+    }}, 500);
+  }});
+}})();
+</script>"""
 
 
 # --- reading HTML -------------------------------------------------------------
@@ -173,6 +236,7 @@ class Rendered:
     network_requests: list[str]
     returncode: int
     stderr_tail: str
+    probe: dict | None = None  # what the probe script recorded (None: it never wrote)
 
 
 def _toc_docnames(book: Path) -> list[str]:
@@ -254,23 +318,49 @@ def _page_requests(netlog: Path) -> list[str]:
     return sorted(urls)
 
 
+def _probe_copy(page: Page) -> Path:
+    """A copy of the page beside it (so that every relative URL resolves the same), with
+    the probe script added at the end of its body."""
+    html = page.html.read_text(encoding="utf-8")
+    end = html.rfind("</body>")
+    if end < 0:
+        end = len(html)
+    copy = page.html.with_name(f".{page.html.stem}.{PROBE_ID}.html")
+    copy.write_text(html[:end] + PROBE_SCRIPT + html[end:], encoding="utf-8")
+    return copy
+
+
+def _probe_record(dom: str) -> dict | None:
+    m = re.search(rf'<script type="application/json" id="{PROBE_ID}">(.*?)</script>', dom, re.S)
+    if not m:
+        return None
+    try:
+        return json.loads(m.group(1))  # a script's text is dumped as it is, unescaped
+    except ValueError:
+        return None
+
+
 def _render(chromium: str, page: Page) -> Rendered:
     source_html = page.html.read_text(encoding="utf-8")
-    with tempfile.TemporaryDirectory(prefix="racing-lib-chromium-") as tmp:
-        netlog = Path(tmp) / "netlog.json"
-        cmd = [
-            chromium,
-            *CHROMIUM_FLAGS,
-            f"--user-data-dir={tmp}/profile",
-            f"--log-net-log={netlog}",
-            f"--virtual-time-budget={VIRTUAL_TIME_MS}",
-            "--dump-dom",
-            page.html.as_uri(),
-        ]
-        proc = subprocess.run(
-            cmd, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL
-        )
-        requests = _page_requests(netlog)
+    copy = _probe_copy(page)
+    try:
+        with tempfile.TemporaryDirectory(prefix="racing-lib-chromium-") as tmp:
+            netlog = Path(tmp) / "netlog.json"
+            cmd = [
+                chromium,
+                *CHROMIUM_FLAGS,
+                f"--user-data-dir={tmp}/profile",
+                f"--log-net-log={netlog}",
+                f"--virtual-time-budget={VIRTUAL_TIME_MS}",
+                "--dump-dom",
+                copy.as_uri(),
+            ]
+            proc = subprocess.run(
+                cmd, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL
+            )
+            requests = _page_requests(netlog)
+    finally:
+        copy.unlink(missing_ok=True)
     errors = []
     for line in proc.stderr.splitlines():
         m = CONSOLE_RE.search(line)
@@ -286,6 +376,7 @@ def _render(chromium: str, page: Page) -> Rendered:
         network_requests=requests,
         returncode=proc.returncode,
         stderr_tail=tail,
+        probe=_probe_record(proc.stdout),
     )
 
 
@@ -379,12 +470,167 @@ def _image_problem(page: Page, src: str) -> str | None:
 
 
 @pytest.mark.parametrize("docname", DOCNAMES)
+def test_the_probe_ran(rendered, docname):
+    """The probe script wrote its record: the checks that read it saw the page."""
+    r = rendered[docname]
+    check(r.probe is not None, f"{docname}: the probe script wrote no record (did the page's "
+          f"load event fire within {VIRTUAL_TIME_MS} ms of virtual time?)")
+
+
+@pytest.mark.parametrize("docname", DOCNAMES)
 def test_figures_are_there(rendered, docname):
     r = rendered[docname]
     problems = [p for src in r.dom.images if (p := _image_problem(r.page, src))]
     check(not problems, f"{docname}: " + "; ".join(problems))
+    if r.probe is not None:
+        broken = [i["src"][:80] for i in r.probe["images"] if not (i["complete"] and i["width"])]
+        check(not broken, f"{docname}: the browser could not load or decode {broken}")
+        loaded = sum(bool(i["complete"] and i["width"]) for i in r.probe["images"])
+    else:
+        loaded = len(r.dom.images)
     if r.page.chapter:
-        check(r.dom.images or r.dom.output_svgs, f"{docname}: the chapter shows no figure")
+        check(loaded or r.dom.output_svgs, f"{docname}: the chapter shows no figure")
+
+
+# --- the race animation -------------------------------------------------------------------
+
+
+def _race_docnames() -> list[str]:
+    """Chapters whose notebook displays a race player (racing_lib.plotting.race_html)."""
+    names = []
+    for docname in DOCNAMES:
+        path = ROOT / "book" / f"{docname}.ipynb"
+        if path.is_file() and "race_html(" in path.read_text(encoding="utf-8"):
+            names.append(docname)
+    return names
+
+
+RACE_DOCNAMES = _race_docnames()
+
+
+@pytest.mark.parametrize("docname", RACE_DOCNAMES or ["(none)"])
+def test_race_animation_plays(rendered, docname):
+    if docname == "(none)":
+        pytest.fail("no chapter displays the race animation (race_html): chapter 8 should")
+    r = rendered[docname]
+    check(r.probe is not None, f"{docname}: no probe record")
+    races = r.probe["races"]
+    check(races, f"{docname}: the notebook calls race_html, but the page has no race player "
+          "(.racing-lib-race): is the output missing from the stored notebook?")
+    for i, race in enumerate(races):
+        before, playing, after = race["before"], race["playing"], race["after"]
+        where = f"{docname}, player {i + 1}"
+        check(before["cars"] >= 2 and before["drawn"] == before["cars"],
+              f"{where}: {before['drawn']} of {before['cars']} cars drawn before playing")
+        check(before["frames"] and before["frames"] > 10,
+              f"{where}: the player has {before['frames']} frames")
+        check(before["clock"] and before["clock"].startswith("t = "),
+              f"{where}: no clock ({before['clock']!r})")
+        check(playing["button"] == "pause", f"{where}: a click on play did not start it "
+              f"(the button reads {playing['button']!r})")
+        check(after["frame"] > before["frame"],
+              f"{where}: after {PROBE_PLAY_MS} ms of playing the frame is still "
+              f"{after['frame']} (was {before['frame']})")
+        check(after["clock"] != before["clock"], f"{where}: the clock did not move "
+              f"({before['clock']!r})")
+        check(after["drawn"] == after["cars"], f"{where}: cars not drawn while playing")
+
+
+def test_every_race_player_is_checked(rendered):
+    unchecked = [d for d, r in rendered.items()
+                 if r.probe and r.probe["races"] and d not in RACE_DOCNAMES]
+    check(not unchecked, f"pages with a race player not covered by the race test: {unchecked}")
+
+
+# --- links inside the book ------------------------------------------------------------------
+
+
+class _Links(HTMLParser):
+    """The href of every <a> and <area>, and every id / name of a document."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.hrefs: list[str] = []
+        self.ids: set[str] = set()
+
+    def handle_starttag(self, tag, attrs):
+        a = {k: (v or "") for k, v in attrs}
+        if tag in ("a", "area") and "href" in a:
+            self.hrefs.append(a["href"])
+        for key in ("id", "name"):
+            if a.get(key):
+                self.ids.add(a[key])
+
+
+def _built_pages(site: Path) -> list[Path]:
+    """Every HTML page of the built book (not the copied vendor files or theme assets)."""
+    return sorted(
+        p for p in site.rglob("*.html")
+        if p.relative_to(site).parts[0] not in ("vendor", "_static", "_sources")
+        and PROBE_ID not in p.name
+    )
+
+
+_LINK_CACHE: dict[Path, _Links] = {}
+
+
+def _links_of(path: Path) -> _Links:
+    if path not in _LINK_CACHE:
+        reader = _Links()
+        reader.feed(path.read_text(encoding="utf-8", errors="replace"))
+        reader.close()
+        _LINK_CACHE[path] = reader
+    return _LINK_CACHE[path]
+
+
+def link_problems(site: Path, page: Path) -> list[str]:
+    """Every link of ``page`` that points inside the book but does not resolve."""
+    site = site.resolve()
+    problems = []
+    for href in _links_of(page).hrefs:
+        parts = urlsplit(href)
+        if parts.scheme and parts.scheme != "file":
+            continue  # another host, mailto:, javascript: ...
+        if parts.netloc:
+            continue
+        if not parts.path:
+            target = page  # "#anchor" on the same page
+        elif parts.scheme == "file":
+            target = Path(unquote(parts.path))
+        else:
+            target = (page.parent / unquote(parts.path)).resolve()
+        if target.is_dir():
+            target = target / "index.html"
+        if not target.is_relative_to(site):
+            problems.append(f"{href} points outside the book ({target})")
+            continue
+        if not target.is_file():
+            problems.append(f"{href} -> {target.relative_to(site)} does not exist")
+            continue
+        fragment = unquote(parts.fragment)
+        if fragment and target.suffix == ".html" and fragment not in _links_of(target).ids:
+            problems.append(f"{href}: no element with id {fragment!r} in "
+                            f"{target.relative_to(site)}")
+    return problems
+
+
+def _page_ids() -> list[str]:
+    path = Path(BOOK_HTML).resolve()
+    return [p.relative_to(path).as_posix() for p in _built_pages(path)] or ["(none)"]
+
+
+@pytest.mark.parametrize("page_name", _page_ids())
+def test_links_inside_the_book_resolve(site, page_name):
+    check(page_name != "(none)", f"no HTML page in {site}")
+    page = site / page_name
+    problems = link_problems(site, page)
+    check(not problems, f"{page_name}: {len(problems)} broken link(s):\n  " + "\n  ".join(problems))
+
+
+def test_every_toc_page_is_link_checked(site, pages):
+    checked = set(_page_ids())
+    missing = [p.docname for p in pages if p.html.relative_to(site).as_posix() not in checked]
+    check(not missing, f"toc pages left out of the link check: {missing}")
 
 
 def _widget_docnames() -> list[str]:
