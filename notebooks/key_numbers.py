@@ -67,7 +67,7 @@ def _digits(value: float) -> int:
 def _clean(key: str, value: object, sig: int | None) -> object:
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
-    if hasattr(value, "item") and not isinstance(value, (list, tuple, dict)):
+    if hasattr(value, "item") and getattr(value, "shape", None) == ():
         value = value.item()  # numpy scalar -> Python scalar
         if isinstance(value, bool):
             return value

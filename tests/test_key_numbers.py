@@ -71,7 +71,7 @@ def test_a_non_finite_number_is_refused(value):
         kn.format_line("x", {"v": value})
 
 
-@pytest.mark.parametrize("value", [[1, 2], {"a": 1}, (1,), object()])
+@pytest.mark.parametrize("value", [[1, 2], {"a": 1}, (1,), object(), np.array([1.0, 2.0])])
 def test_only_scalars_are_key_numbers(value):
     with pytest.raises(TypeError, match="bool, int, float, str or None"):
         kn.format_line("x", {"v": value})
