@@ -203,14 +203,32 @@ class Opponent:
 
 
 def predict_along(line: Raceline, s: float, offset: float, speed: float, horizon: int,
-                  dt: float) -> np.ndarray:
-    """A car at raceline arc length s [m], ``offset`` to its left [m], predicted to keep
-    its speed [m/s] and its offset: (horizon + 1, 4) rows of x, y, phi, speed."""
-    ss = s + speed * dt * np.arange(horizon + 1)
+                  dt: float, keep: str = "fraction") -> np.ndarray:
+    """A car at raceline arc length s [m], ``offset`` to its left [m], predicted along the
+    raceline at that offset: (horizon + 1, 4) rows of x, y, phi, speed.
+
+    ``keep="fraction"`` (the default, ours): it keeps its fraction of the raceline's speed,
+    so it brakes where the raceline brakes. ``keep="speed"``: it keeps its speed [m/s], the
+    plainest guess; into a hairpin that guess has the car ahead go on at 34 m/s while it
+    brakes to 17, and a car planning behind it at 1 s of horizon runs into it.
+    """
+    if keep not in ("fraction", "speed"):
+        raise ValueError(f"predict_along: keep must be 'fraction' or 'speed', got {keep!r}")
+    if keep == "speed":
+        ss = s + speed * dt * np.arange(horizon + 1)
+        speeds = np.full(horizon + 1, float(speed))
+    else:
+        fraction = speed / max(float(line.speed_at(s)), 1e-6)
+        ss, speeds = np.empty(horizon + 1), np.empty(horizon + 1)
+        ss[0], speeds[0] = s, speed
+        for k in range(horizon):  # midpoint steps of ds/dt = fraction * v_line(s)
+            mid = ss[k] + 0.5 * dt * speeds[k]
+            ss[k + 1] = ss[k] + dt * fraction * float(line.speed_at(mid))
+            speeds[k + 1] = fraction * float(line.speed_at(ss[k + 1]))
     pos = line.position(ss)
     t = line.tangent(ss)
     xy = pos + offset * np.column_stack([-t[:, 1], t[:, 0]])
-    return np.column_stack([xy, np.arctan2(t[:, 1], t[:, 0]), np.full(len(ss), speed)])
+    return np.column_stack([xy, np.arctan2(t[:, 1], t[:, 0]), speeds])
 
 
 @dataclass

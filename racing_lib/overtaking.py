@@ -63,6 +63,9 @@ class OvertakingOptions:
         memory: reuse the stored direction for the same target (Algorithm 1); off, both
             sides are optimised at every step (for the flip-flop comparison).
         parallel: optimise the two candidates in two worker processes.
+        closing_time: how far ahead the target's predicted path is searched for a side
+            that closes [s] (ours, see :func:`closed_sides`); 0 turns the check off.
+        closing_margin: room beyond the ego car's width that a side must keep [m].
     """
 
     vicinity: float = 15.0
@@ -70,11 +73,17 @@ class OvertakingOptions:
     side_factor: float = 2.0
     memory: bool = True
     parallel: bool = False
+    closing_time: float = 2.0
+    closing_margin: float = 1.0
 
     def __post_init__(self) -> None:
         if self.vicinity <= 0 or self.sensor_range <= 0 or self.side_factor <= 0:
             raise ValueError("OvertakingOptions: vicinity, sensor_range and side_factor "
                              "must be positive")
+        if self.closing_time < 0 or self.closing_margin < 0:
+            raise ValueError("OvertakingOptions: closing_time and closing_margin must be "
+                             ">= 0")
+
 
 
 @dataclass
@@ -83,7 +92,7 @@ class Decision:
 
     plan: Plan
     target: int | None  # index of the target opponent in the list passed, or None
-    direction: str  # "straight", "left" or "right"
+    direction: str  # "straight", "left", "right" or "follow" (both sides closed)
     candidates: dict[str, Plan]  # the plans optimised this step, by initial side
     reused: bool  # the direction came from the memory
     distinct: bool = False  # the two candidates ended on different sides of the target
@@ -119,6 +128,27 @@ def passing_side(states: np.ndarray, target: Opponent, dt: float) -> str:
     dy = -np.sin(phi) * (states[k, 0] - forecast[k, 0]) + np.cos(phi) * (states[k, 1]
                                                                        - forecast[k, 1])
     return "left" if dy >= 0.0 else "right"
+
+
+def closed_sides(target: Opponent, track: Track, ego_width: float, horizon_s: float,
+                 dt: float, margin: float) -> set[str]:
+    """The sides of ``target`` that close within ``horizon_s`` [s] (ours, not the paper's).
+
+    Algorithm 1 picks a side from about 20 m behind and looks no further than the
+    NMPC's one-second horizon; a target that turns in towards an apex then squeezes a
+    car beside it against the edge, and it does not yield. A side is closed when, at
+    any point of the target's predicted path (its ``prediction``, which the race
+    simulator makes long enough, else its constant-speed forecast), the room between the
+    target's flank and that edge is less than ``ego_width`` plus ``margin`` [m].
+    """
+    if horizon_s <= 0:
+        return set()
+    n = max(int(np.ceil(horizon_s / dt)), 1)
+    forecast = target.forecast(n, dt)
+    left, right = track.room(forecast[:, 0], forecast[:, 1], keep=0.5 * target.width)
+    need = ego_width + margin
+    return {side for side, room in (("left", left), ("right", right))
+            if float(np.min(room)) < need}
 
 
 def pursuit_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent, side: str,
@@ -279,6 +309,14 @@ class OvertakingPlanner:
         o = opponents[target]
         at = near  # the target's index among the opponents in view
         offset = ot.side_factor * 0.5 * (o.width + self.car.width)
+        closed = closed_sides(o, self.track, self.car.width, ot.closing_time, opt.dt,
+                              ot.closing_margin)
+        open_sides = tuple(side for side in SIDES if side not in closed)
+        if stored in closed:
+            stored = None
+            self.memory.pop(target_id, None)
+        if not open_sides:
+            return self._follow(state, s0, u_prev, in_view, alpha_cd, target)
 
         def guess(side: str) -> np.ndarray:
             return pursuit_trajectory(state, u_prev, o, side, offset, self.line, self.car,
@@ -299,15 +337,21 @@ class OvertakingPlanner:
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
             # That side no longer works: decide afresh below.
-        args = {side: (state, s0, u_prev, in_view, alpha_cd, guess(side)) for side in SIDES}
-        results = self._solve_sides(SIDES, args)
+        args = {side: (state, s0, u_prev, in_view, alpha_cd, guess(side))
+                for side in open_sides}
+        results = self._solve_sides(open_sides, args)
         plans = {side: r[0] for side, r in results.items()}
-        good = [side for side in SIDES if plans[side].success]
-        if not good:
+        converged = [side for side in open_sides if plans[side].success]
+        ended = {side: passing_side(plans[side].states, in_view[at], opt.dt)
+                 for side in converged}
+        good = [side for side in converged if ended[side] not in closed]
+        if not converged:
             # Neither side converged: the main planner's shifted plan is the fallback.
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
             return Decision(plan, target, "straight", plans, False)
-        ended = {side: passing_side(plans[side].states, in_view[at], opt.dt) for side in good}
+        if not good:
+            # Every plan passes on a side that closes: wait behind the target.
+            return self._follow(state, s0, u_prev, in_view, alpha_cd, target)
         best = min(good, key=lambda side: plans[side].cost)
         _, z, lam = results[best]
         self.main._z_prev, self.main._lam_prev = z, lam
@@ -316,6 +360,14 @@ class OvertakingPlanner:
         self._record(direction)
         return Decision(plans[best], target, direction, plans, False,
                         distinct=len(set(ended.values())) == 2)
+
+    def _follow(self, state: np.ndarray, s0: float, u_prev: np.ndarray,
+                in_view: list[Opponent], alpha_cd: Any, index: int) -> Decision:
+        """Both sides close: no pass is set up; the NMPC plans from its shifted plan, and
+        its opponent terms keep it behind the target. (A lower speed ceiling, tried
+        here, is one the car cannot get under in a braking zone; see ``race``.)"""
+        plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+        return Decision(plan, index, "follow", {}, False)
 
     def _record(self, direction: str) -> None:
         if self._last_direction in SIDES and direction != self._last_direction:

@@ -427,6 +427,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     build_t0 = time.perf_counter()
     if planner is None:
         planner = OvertakingPlanner(line, track, car, options, overtaking)
+    # Opponents are predicted over the NMPC's horizon, or as far as Algorithm 1 looks for
+    # a side that closes, if that is further.
+    n_predict = max(N, int(np.ceil(planner.overtaking.closing_time / dt)))
     planner.main.build_all()
     build_s = time.perf_counter() - build_t0
     wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
@@ -474,7 +477,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             xi = x[i]
             seen.append(Opponent(xi[0], xi[1], xi[2], speeds[i], cars[i].length,
                                  cars[i].width,
-                                 predict_along(line, s_now[i], lateral[i], speeds[i], N, dt)))
+                                 predict_along(line, s_now[i], lateral[i], speeds[i],
+                                               n_predict, dt)))
         alpha_plan = None
         if drafting and planner.main._z_prev is not None and seen:
             planned = planner.main._shifted(planner.main._z_prev, x[0])
