@@ -64,7 +64,11 @@ class OvertakingOptions:
             sides are optimised at every step (for the flip-flop comparison).
         parallel: optimise the two candidates in two worker processes.
         closing_time: how far ahead the target's predicted path is searched for a side
-            that closes [s] (ours, see :func:`closed_sides`); 0 turns the check off.
+            that closes [s] (ours, see :func:`closed_sides`); 0, the default, turns the
+            check off. Measured with 2 s on chapter 6's road batch: it did not prevent
+            the one collision there (scenario 19, into the hairpin at s = 2905 m: the
+            ego car, braking at the limit behind a slower car, dodges to the closing
+            side whatever side was chosen), and it removes a candidate from most turns.
         closing_margin: room beyond the ego car's width that a side must keep [m].
     """
 
@@ -73,7 +77,7 @@ class OvertakingOptions:
     side_factor: float = 2.0
     memory: bool = True
     parallel: bool = False
-    closing_time: float = 2.0
+    closing_time: float = 0.0
     closing_margin: float = 1.0
 
     def __post_init__(self) -> None:

@@ -81,8 +81,12 @@ def test_pursuit_candidates_go_either_side_of_the_target(setup):
 
 
 def test_algorithm_1_stores_the_side_and_reuses_it_for_the_same_target(setup):
+    from racing_lib.overtaking import OvertakingOptions
+
     track, line = setup
-    planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    # Algorithm 1 as written: both sides are candidates (our closing check off).
+    planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                                OvertakingOptions(closing_time=0.0))
     x0 = start_state(line, 0.0, speed=30.0)
     first = planner.step(x0, 0.0, np.zeros(2), [])
     assert first.direction == "straight" and first.target is None
@@ -95,6 +99,34 @@ def test_algorithm_1_stores_the_side_and_reuses_it_for_the_same_target(setup):
     again = planner.step(x0, 0.0, decided.plan.u, [slow], ids=[7])
     assert again.reused and again.direction == decided.direction
     assert planner.memory == {7: decided.direction}
+
+
+def test_a_side_closes_when_the_target_runs_near_that_edge(setup):
+    from racing_lib.overtaking import closed_sides
+
+    track, line = setup
+    s0 = 20.0
+    room_left, room_right = (float(r) for r in track.room(*line.position(s0)))
+    for offset, shut in ((room_left - 1.5, {"left"}), (-(room_right - 1.5), {"right"})):
+        x = start_state(line, s0, offset=offset, speed=20.0)
+        car_ahead = Opponent(x[0], x[1], x[2], 20.0,
+                             prediction=predict_along(line, s0, offset, 20.0, 50, 0.04))
+        assert closed_sides(car_ahead, track, CAR.width, 2.0, 0.04, 1.0) >= shut
+        assert not closed_sides(car_ahead, track, CAR.width, 0.0, 0.04, 1.0)
+
+
+def test_the_prediction_brakes_where_the_raceline_brakes(setup):
+    _, line = setup
+    s0 = float(line.s[np.argmax(line.speed)])  # the fastest point: the line brakes after it
+    v0 = 0.8 * float(line.speed_at(s0))
+    kept = predict_along(line, s0, 0.0, v0, 50, 0.04)
+    plain = predict_along(line, s0, 0.0, v0, 50, 0.04, keep="speed")
+    assert np.allclose(plain[:, 3], v0)
+    assert kept[-1, 3] < v0 - 0.5
+    assert np.allclose(kept[:, 3] / line.speed_at(line.project_exact(kept[:, 0], kept[:, 1])),
+                       0.8, atol=0.02)
+    with pytest.raises(ValueError, match="keep"):
+        predict_along(line, s0, 0.0, v0, 5, 0.04, keep="pace")
 
 
 def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
@@ -122,7 +154,7 @@ def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones
     decisions = {}
     for parallel in (False, True):
         planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
-                                    OvertakingOptions(parallel=parallel))
+                                    OvertakingOptions(parallel=parallel, closing_time=0.0))
         first = planner.step(x0, 0.0, np.zeros(2), [])
         decisions[parallel] = planner.step(x0, 0.0, first.plan.u, [slow])
         planner.close()
