@@ -423,6 +423,10 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
+    ego_fraction = options.speed_margin if start_speed is None else start_speed
+    if not 0 < ego_fraction <= 1.5:
+        raise ValueError(f"race: start_speed must be in (0, 1.5] of the raceline's speed, "
+                         f"got {ego_fraction}")
     dt, N = options.dt, options.horizon
     build_t0 = time.perf_counter()
     if planner is None:
@@ -437,10 +441,6 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     plants = [model(c).step_function(dt, plant_substeps) for c in cars]
     drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
                         for i, spec in enumerate(opponents)]
-    ego_fraction = options.speed_margin if start_speed is None else start_speed
-    if not 0 < ego_fraction <= 1.5:
-        raise ValueError(f"race: start_speed must be in (0, 1.5] of the raceline's speed, "
-                         f"got {ego_fraction}")
     x = [start_state(line, start_s, speed=ego_fraction * float(line.speed_at(start_s)))]
     s_now = [start_s]
     for spec in opponents:

@@ -115,6 +115,16 @@ def test_a_side_closes_when_the_target_runs_near_that_edge(setup):
         assert not closed_sides(car_ahead, track, CAR.width, 0.0, 0.04, 1.0)
 
 
+def test_the_ego_car_starts_at_its_speed_ceiling_unless_told(setup):
+    track, line = setup
+    log = race(line, track, CAR, [], laps=1, options=NMPCOptions(), max_time=0.04)
+    start = float(np.hypot(*log.states[0, 0, 3:5]))
+    assert start == pytest.approx(NMPCOptions().speed_margin * float(line.speed_at(0.0)),
+                                  rel=1e-6)
+    with pytest.raises(ValueError, match="start_speed"):
+        race(line, track, CAR, [], laps=1, start_speed=2.0)
+
+
 def test_the_prediction_brakes_where_the_raceline_brakes(setup):
     _, line = setup
     s0 = float(line.s[np.argmax(line.speed)])  # the fastest point: the line brakes after it
