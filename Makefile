@@ -46,8 +46,14 @@ PYTEST_ARGS ?=
 # background batch of passes in one cell).
 NBVAL_CELL_TIMEOUT ?= 1800
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
+NBVAL_REPORT ?= nbval
+# `make test` runs this notebook's nbval beside the unit tests and the other notebooks:
+# it is the longest (twenty passing scenarios, two worker processes), the others run
+# one process each, so the two cores stay busy.
+NB_BESIDE ?= notebooks/06_overtaking.ipynb
+LOGS := build/logs
 
-.PHONY: help venv lint unit notebooks nbval book book-strict book-assets book-toc \
+.PHONY: help venv lint unit unit-and-nbval notebooks nbval book book-strict book-assets book-toc \
         check-offline browser-check chromium test clean distclean
 
 help:
@@ -55,6 +61,7 @@ help:
 	@echo "make test           ruff, unit tests, nbval on notebooks/, strict book build, browser check"
 	@echo "make lint           ruff check ."
 	@echo "make unit           pytest tests"
+	@echo "make unit-and-nbval the unit tests and nbval in two lanes side by side (as make test)"
 	@echo "make notebooks      re-execute notebooks/ in place (commit the outputs afterwards)"
 	@echo "make nbval          pytest --nbval-lax notebooks/ (cell timeout $(NBVAL_CELL_TIMEOUT) s)"
 	@echo "make book-assets    npm ci in book/ and copy MathJax, RequireJS, widget manager to book/_offline"
@@ -101,7 +108,7 @@ ifeq ($(NOTEBOOKS),)
 else
 	$(BIN)/pytest --nbval-lax --nbval-current-env \
 	    --nbval-cell-timeout=$(NBVAL_CELL_TIMEOUT) \
-	    --junitxml=$(REPORTS)/nbval.xml $(PYTEST_ARGS) $(NOTEBOOKS)
+	    --junitxml=$(REPORTS)/$(NBVAL_REPORT).xml $(PYTEST_ARGS) $(NOTEBOOKS)
 endif
 
 # --- book --------------------------------------------------------------------
@@ -138,7 +145,7 @@ browser-check: $(STAMP) chromium
 test: $(STAMP)
 	@rm -rf $(REPORTS)
 	@t0=$$SECONDS; \
-	for step in lint unit nbval book-strict browser-check; do \
+	for step in lint unit-and-nbval book-strict browser-check; do \
 	    t=$$SECONDS; \
 	    echo "=== make test: $$step ==="; \
 	    $(MAKE) $$step || { echo "=== make test: $$step FAILED ==="; exit 1; }; \
@@ -146,6 +153,23 @@ test: $(STAMP)
 	done; \
 	echo "=== make test: all steps passed in $$((SECONDS - t0)) s ==="
 	@$(BIN)/python scripts/test_summary.py $(REPORTS)
+
+# The unit tests and nbval, in two lanes side by side: $(NB_BESIDE) in one, the unit
+# tests and then the other notebooks in the other. Each lane's output is kept in
+# $(LOGS) and printed when both are done; the step fails if either lane failed.
+unit-and-nbval: $(STAMP)
+	@mkdir -p $(LOGS)
+	@( rc=0; $(MAKE) nbval NOTEBOOKS="$(NB_BESIDE)" NBVAL_REPORT=nbval-beside \
+	      > $(LOGS)/nbval-beside.log 2>&1 || rc=$$?; echo $$rc > $(LOGS)/nbval-beside.rc ) & \
+	rest=0; \
+	( $(MAKE) unit && $(MAKE) nbval NOTEBOOKS="$(filter-out $(NB_BESIDE),$(NOTEBOOKS))" \
+	      NBVAL_REPORT=nbval-rest ) > $(LOGS)/unit-and-nbval.log 2>&1 || rest=$$?; \
+	wait || true; beside=$$(cat $(LOGS)/nbval-beside.rc); \
+	echo "--- unit tests, then nbval on every notebook but $(NB_BESIDE) (exit $$rest) ---"; \
+	cat $(LOGS)/unit-and-nbval.log; \
+	echo "--- nbval on $(NB_BESIDE), run beside them (exit $$beside) ---"; \
+	cat $(LOGS)/nbval-beside.log; \
+	test "$$rest" = 0 && test "$$beside" = 0
 
 # --- cleaning ----------------------------------------------------------------
 
