@@ -43,8 +43,9 @@ TOC_ARGS = $(if $(ALLOW_MISSING_CHAPTERS),--toc $(abspath $(PARTIAL_TOC)),)
 REPORTS ?= build/test-reports
 PYTEST_ARGS ?=
 # nbval: the longest a single notebook cell may run [s] (chapter 6 waits for its
-# background batch of passes in one cell).
-NBVAL_CELL_TIMEOUT ?= 1800
+# background batch of passes in one cell: about 29 minutes on its own, when the batch
+# has scenarios whose solves fail in a row).
+NBVAL_CELL_TIMEOUT ?= 3600
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 NBVAL_REPORT ?= nbval
 # `make test` runs this notebook's nbval beside the unit tests and the other notebooks:

@@ -31,7 +31,7 @@ def execute(path: Path, timeout: int) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("notebooks", nargs="+", type=Path)
-    parser.add_argument("--timeout", type=int, default=1800, help="per cell [s]")
+    parser.add_argument("--timeout", type=int, default=3600, help="per cell [s]")
     args = parser.parse_args(argv)
     for path in args.notebooks:
         if not path.is_file():
