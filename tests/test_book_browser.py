@@ -37,6 +37,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from html.parser import HTMLParser
@@ -495,14 +496,16 @@ def test_figures_are_there(rendered, docname):
 # --- the race animation -------------------------------------------------------------------
 
 
+def _notebook_docnames(wanted: Callable[[str], bool]) -> list[str]:
+    """Chapters whose notebook (its text) is ``wanted``."""
+    paths = {docname: ROOT / "book" / f"{docname}.ipynb" for docname in DOCNAMES}
+    return [docname for docname, path in paths.items()
+            if path.is_file() and wanted(path.read_text(encoding="utf-8"))]
+
+
 def _race_docnames() -> list[str]:
     """Chapters whose notebook displays a race player (racing_lib.plotting.race_html)."""
-    names = []
-    for docname in DOCNAMES:
-        path = ROOT / "book" / f"{docname}.ipynb"
-        if path.is_file() and "race_html(" in path.read_text(encoding="utf-8"):
-            names.append(docname)
-    return names
+    return _notebook_docnames(lambda text: "race_html(" in text)
 
 
 RACE_DOCNAMES = _race_docnames()
@@ -633,19 +636,16 @@ def test_every_toc_page_is_link_checked(site, pages):
     check(not missing, f"toc pages left out of the link check: {missing}")
 
 
+def _saves_widgets(text: str) -> bool:
+    try:
+        return bool(json.loads(text).get("metadata", {}).get("widgets"))
+    except ValueError:
+        return False
+
+
 def _widget_docnames() -> list[str]:
     """Chapters whose notebook saved widget state (myst-nb then embeds the views)."""
-    names = []
-    for docname in DOCNAMES:
-        path = ROOT / "book" / f"{docname}.ipynb"
-        if path.is_file():
-            try:
-                meta = json.loads(path.read_text(encoding="utf-8")).get("metadata", {})
-            except ValueError:
-                continue
-            if meta.get("widgets"):
-                names.append(docname)
-    return names
+    return _notebook_docnames(_saves_widgets)
 
 
 WIDGET_DOCNAMES = _widget_docnames()
