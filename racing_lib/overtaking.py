@@ -66,7 +66,7 @@ class OvertakingOptions:
         closing_time: how far ahead the target's predicted path is searched for a side
             that closes [s] (ours, see :func:`closed_sides`); 0, the default, turns the
             check off. Measured with 2 s on chapter 6's road batch: it did not prevent
-            the one collision there (scenario 19, into the hairpin at s = 2905 m: the
+            the one collision there (scenario 19, into the hairpin at s = 2922 m: the
             ego car, braking at the limit behind a slower car, dodges to the closing
             side whatever side was chosen), and it removes a candidate from most turns.
         closing_margin: room beyond the ego car's width that a side must keep [m].
