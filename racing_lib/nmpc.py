@@ -22,7 +22,10 @@ one-second horizon as in the paper) and solved warm-started with IPOPT at every 
 
 When IPOPT fails or misses its iteration limit the planner returns the shifted previous
 plan, marks the result, and counts it (:attr:`Planner.failures`); the caller never sees
-an exception from the solver.
+an exception from the solver. From the second failure in a row on
+(``NMPCOptions.recovery_after``) the input is the plain raceline driver's of
+:mod:`racing_lib.tracking` instead of the stale plan's (counted in
+:attr:`Planner.recoveries`), and the next solve starts afresh from the raceline.
 
 Speed (interpreted CasADi, IPOPT with MUMPS). The exact Hessian of 25 RK4 steps is
 about 340k SX instructions, 3 ms per IPOPT iteration. Three things bring a warm solve to
@@ -73,6 +76,7 @@ from racing_lib import costs
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
+from racing_lib.tracking import LineFollower
 from racing_lib.vehicle import N_CONTROLS, N_STATES, forces, model, rk4
 
 log = logging.getLogger(__name__)
@@ -135,6 +139,17 @@ class NMPCOptions:
             previous plan is applied. None: no limit.
         tuned: False is the paper's setting: IPOPT with its defaults at every step (only
             the primal warm start, no multipliers; use with ``hessian="exact"``).
+        recovery_after: failed solves in a row after which the plain driver of
+            :mod:`racing_lib.tracking` steers instead of the stale shifted plan, and the
+            warm start is dropped (ours, not the paper's; 0: never, the shifted plan is
+            applied however long the solver fails).
+        recovery_speed: the driver's speed target as a fraction of the speed ceiling
+            (``speed_margin`` x the raceline's speed) [-].
+        max_lateral_speed: bound on |v_y| at stages 1..N [m/s] (ours, not the paper's).
+            The model has no combined slip, so a car sliding sideways brakes with its
+            lateral tyre forces on top of its brakes; closing fast on a slower car, the
+            plan slid the car sideways to slow down and spun it. The time-optimal
+            racelines need at most 6.8 m/s (road) and 4.0 m/s (IMS). None: no bound.
     """
 
     horizon: int = 25
@@ -158,6 +173,9 @@ class NMPCOptions:
     codegen: bool = False
     tuned: bool = True
     deadline: float | None = None
+    recovery_after: int = 2
+    recovery_speed: float = 0.9
+    max_lateral_speed: float | None = 8.0
 
     def __post_init__(self) -> None:
         if self.cost not in COSTS:
@@ -173,6 +191,14 @@ class NMPCOptions:
             raise ValueError(f"NMPCOptions.edge_lookahead must be >= 0, got {self.edge_lookahead}")
         if self.projection_iterations < 1 or self.max_opponents < 0:
             raise ValueError("NMPCOptions: projection_iterations >= 1, max_opponents >= 0")
+        if self.max_lateral_speed is not None and self.max_lateral_speed <= 0:
+            raise ValueError(f"NMPCOptions.max_lateral_speed must be positive or None, "
+                             f"got {self.max_lateral_speed}")
+        if self.recovery_after < 0:
+            raise ValueError(f"NMPCOptions.recovery_after must be >= 0, got {self.recovery_after}")
+        if not 0.0 < self.recovery_speed <= 1.0:
+            raise ValueError(f"NMPCOptions.recovery_speed must be in (0, 1], "
+                             f"got {self.recovery_speed}")
 
 
 @dataclass
@@ -245,9 +271,11 @@ class Plan:
     iterations: int
     cost: float
     retried: bool = False  # the first attempt failed and the exact Hessian was tried
+    recovery: bool = False  # failed again: u is the tracking driver's, not the plan's
 
 
 _N_REF = 15  # rows of the local raceline model per stage
+SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 
 
 def _shift_rows(a: np.ndarray) -> np.ndarray:
@@ -428,6 +456,10 @@ class Planner:
         self.failures = 0
         self.solves = 0
         self.retries = 0
+        self.recoveries = 0  # steps on which the tracking driver steered (see solve)
+        self.failed_in_row = 0
+        self._driver = LineFollower(line, car, speed_fraction=opt.recovery_speed
+                                    * opt.speed_margin)
         N = opt.horizon
         room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
@@ -442,10 +474,15 @@ class Planner:
         self.ubg = np.r_[np.zeros(N_STATES), np.tile([0.0, np.inf, 0.0], N + 1),
                          np.tile(np.r_[np.zeros(N_STATES), rate], N), [0.0, np.inf]]
         big = 1e3
-        self.lbx = np.r_[np.tile([-1e6, -1e6, -1e6, 1.0, -big, -big], N + 1),
-                         np.tile([-car.delta_max, -1.0], N), np.zeros(2 * (N + 1))]
-        self.ubx = np.r_[np.tile([1e6, 1e6, 1e6, 150.0, big, big], N + 1),
-                         np.tile([car.delta_max, 1.0], N), np.full(2 * (N + 1), np.inf)]
+        lb_state = np.tile([-1e6, -1e6, -1e6, 0.0, -big, -big], (N + 1, 1))
+        ub_state = np.tile([1e6, 1e6, 1e6, 150.0, big, big], (N + 1, 1))
+        # Stage 0 is the measured state (a constraint row): no bound may contradict it,
+        # or a car that has slid or stopped would make every problem infeasible.
+        lb_state[0, 3:], ub_state[0, 3:] = -big, big
+        self.lbx = np.r_[lb_state.ravel(), np.tile([-car.delta_max, -1.0], N),
+                         np.zeros(2 * (N + 1))]
+        self.ubx = np.r_[ub_state.ravel(), np.tile([car.delta_max, 1.0], N),
+                         np.full(2 * (N + 1), np.inf)]
         if share is not None and (share.options != opt or share.line is not line
                                   or share.car != car):
             raise ValueError("a planner can share the NLPs of one with the same raceline, "
@@ -707,10 +744,10 @@ class Planner:
         if warm:
             kwargs = {"lam_x0": self._shifted_lam_x(self._lam_prev[0]),
                       "lam_g0": self._shifted_lam_g(self._lam_prev[1])}
+        lbx, ubx = self.bounds(state)
         t0 = time.perf_counter()
         solver = problem.solver(warm)
-        sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg,
-                     **kwargs)
+        sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **kwargs)
         stats = solver.stats()
         status = str(stats["return_status"])
         success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
@@ -724,8 +761,8 @@ class Planner:
             log.debug("Euler-Hessian solve: %s after %s iterations; exact retry", status,
                       stats.get("iter_count"))
             solver = problem.solver(warm, exact=True)
-            sol = solver(x0=z0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
-                         ubg=self.ubg, **kwargs)
+            sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
+                         **kwargs)
             stats = solver.stats()
             status = str(stats["return_status"])
             success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
@@ -735,20 +772,49 @@ class Planner:
         iterations = int(stats.get("iter_count", -1))
         if not success or not np.all(np.isfinite(z)):
             self.failures += 1
+            self.failed_in_row += 1
             fallback = self._shifted(self._z_prev, state) if self._z_prev is not None else z0
             # Keep shifting the last good plan as the warm start; drop its multipliers.
             self._z_prev = fallback if self._z_prev is not None else None
             self._lam_prev = None
             plan = self._plan(problem, fallback, p, s_guess, False, status, elapsed,
                               iterations, float("nan"))
+            if opt.recovery_after and self.failed_in_row >= opt.recovery_after:
+                # A shifted plan replayed step after step ends at its last input (often
+                # full lock, where the solver gave up): drive back to the raceline
+                # instead, and let the next solve start afresh from it.
+                plan.u = self._driver.control(state, s0, float(u_prev[0]), opt.dt)
+                plan.recovery = True
+                self.recoveries += 1
+                self._z_prev = None
         else:
-            self._z_prev = z
-            self._lam_prev = (np.asarray(sol["lam_x"]).ravel(),
-                              np.asarray(sol["lam_g"]).ravel())
+            self.adopt(z, (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()))
             plan = self._plan(problem, z, p, s_guess, True, status, elapsed, iterations,
                               float(sol["f"]))
         plan.retried = retried
         return plan
+
+    def adopt(self, z: np.ndarray | None, lam: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Take a converged solution (``z`` layout, and its multipliers) as the warm start
+        of the next solve, e.g. one of Algorithm 1's candidates; it ends a run of failures."""
+        self._z_prev, self._lam_prev = z, lam
+        self.failed_in_row = 0
+
+    def bounds(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx) of the NLP's variables for a solve from ``state``: with
+        ``max_lateral_speed`` the bound on |v_y| at stage k is the larger of it and the
+        measured |v_y| less ``SLIDE_DECAY`` per stage, so a car already sliding faster
+        still has a feasible plan that slows the slide."""
+        vy_max = self.options.max_lateral_speed
+        if vy_max is None:
+            return self.lbx, self.ubx
+        N = self.options.horizon
+        k = np.arange(1, N + 1)
+        bound = np.maximum(vy_max, abs(float(state[4])) - SLIDE_DECAY * k)
+        rows = N_STATES * k + 4  # v_y of stages 1..N
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        lbx[rows], ubx[rows] = -bound, bound
+        return lbx, ubx
 
     def _arguments(self, state: Any, u_prev: Any, opponents: list[Opponent] | None,
                    alpha_cd: Any) -> tuple[np.ndarray, np.ndarray, list[Opponent],
@@ -808,3 +874,4 @@ class Planner:
     def reset(self) -> None:
         """Forget the warm start (e.g. after the car was moved)."""
         self._z_prev, self._lam_prev = None, None
+        self.failed_in_row = 0

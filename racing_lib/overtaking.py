@@ -337,7 +337,7 @@ class OvertakingPlanner:
                                                              alpha_cd, guess(stored))})
             plan, z, lam = results[stored]
             if plan.success and passing_side(plan.states, in_view[at], opt.dt) == stored:
-                self.main._z_prev, self.main._lam_prev = z, lam
+                self.main.adopt(z, lam)
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
             # That side no longer works: decide afresh below.
@@ -358,7 +358,7 @@ class OvertakingPlanner:
             return self._follow(state, s0, u_prev, in_view, alpha_cd, target)
         best = min(good, key=lambda side: plans[side].cost)
         _, z, lam = results[best]
-        self.main._z_prev, self.main._lam_prev = z, lam
+        self.main.adopt(z, lam)
         direction = ended[best]
         self.memory[target_id] = direction
         self._record(direction)

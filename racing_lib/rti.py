@@ -351,9 +351,10 @@ class RTIPlanner(Planner):
         self.solves += 1
         self.qp_solves += 1
         if ok:
-            self._z_prev, self._lam_prev = z, (lam_x, lam_g)
+            self.adopt(z, (lam_x, lam_g))
         else:
             self.failures += 1
+            self.failed_in_row += 1
             self._z_prev, self._lam_prev = z, None  # the shifted plan; next: IPOPT
         self._s_prev, self._s_for = s, self._z_prev
         return Plan(u=U[0].copy(), states=X, inputs=U, s=s, success=ok, status=status,
@@ -374,8 +375,9 @@ class RTIPlanner(Planner):
         a = q.arg
         np.subtract(self.lbg, g0, out=a["lba"])
         np.subtract(self.ubg, g0, out=a["uba"])
-        np.subtract(self.lbx, z0, out=a["lbx"])
-        np.subtract(self.ubx, z0, out=a["ubx"])
+        lbx, ubx = self.bounds(z0[:N_STATES])  # stage 0 of z0 is the measured state
+        np.subtract(lbx, z0, out=a["lbx"])
+        np.subtract(ubx, z0, out=a["ubx"])
         a["x0"][:] = 0.0
         a["lam_x0"][:] = lam_x
         a["lam_a0"][:] = lam_g

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from shapes import oval
 
-from racing_lib.nmpc import NMPCOptions, Opponent, Planner
+from racing_lib.nmpc import SLIDE_DECAY, NMPCOptions, Opponent, Planner
 from racing_lib.params import av21
 from racing_lib.raceline import optimise
 from racing_lib.simulation import STARTS, drive_laps, named_start, start_state
@@ -51,6 +51,62 @@ def test_a_failed_solve_is_counted_and_returns_a_usable_plan(setup):
     plan = planner.solve(start_state(line, offset=3.0, speed=30.0, heading_error=0.2), 0.0)
     assert not plan.success and planner.failures == 1
     assert np.all(np.isfinite(plan.u)) and plan.u.shape == (2,)
+
+
+def test_a_second_failure_in_a_row_hands_the_wheel_to_the_raceline_driver(setup):
+    # One failure applies the shifted plan; from the second in a row on, the plain
+    # pure-pursuit driver steers back to the raceline, and the warm start is dropped.
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_iter=1))
+    x0 = start_state(line, offset=3.0, speed=30.0, heading_error=0.2)
+    first = planner.solve(x0, 0.0)
+    assert not first.success and not first.recovery and planner.recoveries == 0
+    second = planner.solve(x0, 0.0, first.u)
+    assert not second.success and second.recovery and planner.recoveries == 1
+    assert planner.failed_in_row == 2 and planner._z_prev is None
+    assert np.allclose(second.u, planner._driver.control(x0, 0.0, first.u[0], 0.04))
+    # The car is 3 m left of the line heading further left: the driver steers right.
+    assert second.u[0] < 0.0
+
+
+def test_recovery_off_keeps_applying_the_shifted_plan(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_iter=1,
+                                                    recovery_after=0))
+    x0 = start_state(line, offset=3.0, speed=30.0, heading_error=0.2)
+    u = np.zeros(2)
+    for _ in range(3):
+        plan = planner.solve(x0, 0.0, u)
+        u = plan.u
+        assert not plan.recovery
+    assert planner.failures == 3 and planner.recoveries == 0
+
+
+def test_the_lateral_speed_bound_holds_on_the_plan_and_lets_a_slide_shrink(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    x0 = start_state(line, speed=30.0)
+    plan = planner.solve(x0, 0.0)
+    assert plan.success and np.all(np.abs(plan.states[1:, 4]) <= 8.0 + 1e-6)
+    # A car sliding at 12 m/s sideways, beyond the 8 m/s bound, still gets a plan: stage
+    # 0 is the measurement, and the bound closes in on 8 m/s by SLIDE_DECAY a stage.
+    x0[4] = 12.0
+    sliding = Planner(line, track, CAR, NMPCOptions(max_opponents=0)).solve(x0, 0.0)
+    assert sliding.success, sliding.status
+    bound = np.maximum(8.0, 12.0 - SLIDE_DECAY * np.arange(1, 26))
+    assert np.all(np.abs(sliding.states[1:, 4]) <= bound + 1e-6)
+    # Without the bound the measured slide is not bounded at all.
+    free = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_lateral_speed=None))
+    lbx, ubx = free.bounds(x0)
+    assert np.all(ubx[4:26 * 6:6] >= 1e3)
+
+
+@pytest.mark.parametrize("field, value", [("recovery_after", -1), ("recovery_speed", 0.0),
+                                          ("recovery_speed", 1.5),
+                                          ("max_lateral_speed", 0.0)])
+def test_bad_recovery_and_slide_settings_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        NMPCOptions(**{field: value})
 
 
 def test_a_bad_cost_name_is_refused():
