@@ -48,10 +48,10 @@ PYTEST_ARGS ?=
 NBVAL_CELL_TIMEOUT ?= 3600
 NOTEBOOKS := $(sort $(wildcard notebooks/*.ipynb))
 NBVAL_REPORT ?= nbval
-# `make test` runs this notebook's nbval beside the unit tests and the other notebooks:
-# it is the longest (twenty passing scenarios, two worker processes), the others run
-# one process each, so the two cores stay busy.
-NB_BESIDE ?= notebooks/06_overtaking.ipynb
+# `make test` runs these notebooks' nbval beside the unit tests and the other notebooks:
+# chapter 5 (17 laps) and chapter 6 (twenty passing scenarios) take about as long as the
+# unit tests and the other chapters together, so the two cores stay busy.
+NB_BESIDE ?= notebooks/05_cost_terms.ipynb notebooks/06_overtaking.ipynb
 LOGS := build/logs
 
 .PHONY: help venv lint unit unit-and-nbval notebooks nbval book book-strict book-assets book-toc \

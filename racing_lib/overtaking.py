@@ -69,6 +69,8 @@ class OvertakingOptions:
             the one collision there (scenario 19, into the hairpin at s = 2922 m: the
             ego car, braking at the limit behind a slower car, dodges to the closing
             side whatever side was chosen), and it removes a candidate from most turns.
+            With the slide bound (``NMPCOptions.max_lateral_speed``), 1 s and 2 s moved
+            the batch's collisions to other scenarios and did not remove them.
         closing_margin: room beyond the ego car's width that a side must keep [m].
     """
 

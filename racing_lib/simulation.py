@@ -65,6 +65,8 @@ class LapLog:
             "collisions": 0,
             "solver_failures": int((~self.success).sum()),
             "solver_retries": int(self.retried.sum()),
+            # steps on which the raceline driver steered after failed solves in a row
+            "solver_recoveries": int(self.extra.get("recoveries", 0)),
             "solves": len(self.solve_s),
             "iterations_median": float(np.median(self.iterations)),
             "solve_ms_median": round(float(np.median(solve_ms)), 2),
@@ -388,6 +390,8 @@ class RaceLog:
             "track_limit_violations": self.track_limit_violations,
             "solver_failures": int((~self.success).sum()),
             "solver_retries": int(self.retried.sum()),
+            # steps on which the raceline driver steered after failed solves in a row
+            "solver_recoveries": int(self.extra.get("recoveries", 0)),
             "solves": len(self.solve_s),
             "iterations_median": float(np.median(self.iterations)),
             "solve_ms_median": round(float(np.median(solve_ms)), 2),
@@ -560,7 +564,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,
-                          "line_length": line.length})
+                          "line_length": line.length,
+                          "recoveries": planner.main.recoveries})
 
 
 def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,

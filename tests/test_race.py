@@ -151,6 +151,8 @@ def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
     for key in ("lap_times_s", "overtakes", "solver_failures", "solve_ms_median",
                 "solve_ms_p95", "realtime_factor"):
         assert key in summary
+    # A recovery step is a failed solve handed to the raceline driver: never more of them.
+    assert 0 <= summary["solver_recoveries"] <= summary["solver_failures"]
 
 
 def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones(setup):
