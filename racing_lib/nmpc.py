@@ -54,7 +54,8 @@ start; chapter 5 of the book shows the table):
     road  contouring   71.69   69.50       4191.5          0         0    12.4 / 20.6
 
 (solve: median / p95 with two runs in parallel, one per core; violations: control steps
-with the car's edge beyond the track's.)
+with the car's edge beyond the track's. Measured before the lateral-speed bound and the
+recovery driver; chapter 5's laps moved by at most 0.04 s with them.)
 """
 
 from __future__ import annotations
