@@ -204,6 +204,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
     bar = tqdm(total=round(laps * line.length), desc=f"{options.cost} NMPC", unit="m",
                disable=not progress, leave=False)
     bar_at = 0
+    recoveries = 0  # steps of this run on which the raceline driver steered
     for k in range(steps):
         plan = planner.solve(x, float(np.mod(s_unwrapped, line.length)), u_prev)
         u = plan.u if plan.success or k > 0 else u_prev
@@ -220,6 +221,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         success.append(plan.success)
         statuses.append(plan.status)
         retried.append(plan.retried)
+        recoveries += plan.recovery
         iterations.append(plan.iterations)
         x, u_prev = x_next, u
         t_now = (k + 1) * dt
@@ -242,7 +244,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
                   retried=np.array(retried, dtype=bool), iterations=np.array(iterations),
                   lap_times=lap_times, track_limit_violations=violations, distance=distance,
                   laps_completed=len(lap_times),
-                  extra={"planner_build_s": planner.build_s,
+                  extra={"planner_build_s": planner.build_s, "recoveries": recoveries,
                          "wall_s": time.perf_counter() - wall_t0})
 
 
@@ -459,6 +461,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     inputs: list[list[np.ndarray]] = [[] for _ in cars]
     tows: list[list[float]] = [[] for _ in cars]
     solve_s, success, retried, directions, statuses = [], [], [], [], []
+    recoveries = 0  # steps of this race on which the raceline driver steered
     iterations = []
     lap_times: list[list[float]] = [[] for _ in cars]
     lap_t0 = [0.0] * n_cars
@@ -496,6 +499,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         plan = decision.plan
         success.append(plan.success)
         retried.append(plan.retried)
+        recoveries += plan.recovery
         iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
@@ -564,8 +568,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,
-                          "line_length": line.length,
-                          "recoveries": planner.main.recoveries})
+                          "line_length": line.length, "recoveries": recoveries})
 
 
 def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,

@@ -69,6 +69,18 @@ def test_a_second_failure_in_a_row_hands_the_wheel_to_the_raceline_driver(setup)
     assert second.u[0] < 0.0
 
 
+def test_a_run_counts_its_own_recovery_steps(setup):
+    # Every solve fails (one iteration allowed): the first applies the shifted plan, each
+    # later one the raceline driver; a second run on the same planner counts afresh.
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_iter=1))
+    for _ in range(2):
+        summary = drive_laps(line, track, CAR, max_time=0.2, planner=planner).summary()
+        assert summary["solver_failures"] == summary["solves"] == 5
+        assert summary["solver_recoveries"] == 4
+        planner.reset()
+
+
 def test_recovery_off_keeps_applying_the_shifted_plan(setup):
     track, line = setup
     planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0, max_iter=1,
