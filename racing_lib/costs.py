@@ -134,29 +134,36 @@ SMOOTH_SLIP = 0.005  # rad, smoothing of the corner of max(|alpha| - alpha_safe,
 
 
 def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
-             ego_width: float, clearance: float = 0.0) -> Any:
-    """A wall around an opponent (ours, not the paper's): squared depth into an ellipse.
+             ego_width: float, clearance: float = 0.0, exponent: int = 2) -> Any:
+    """A wall around an opponent (ours, not the paper's): squared depth into a superellipse.
 
     Eq. 7 scales the avoidance by the relative speed, so two cars side by side at the
     same speed cost nothing and may touch. This term does not fade: with (dx, dy) the
-    ego car's centre in the opponent's frame it is
+    ego car's centre in the opponent's frame and p the ``exponent`` it is
 
-        max(1 - (dx / a)^2 - (dy / b)^2, 0)^2,
-        a = sqrt(2) (l + l_e) / 2,  b = sqrt(2) ((w + w_e) / 2 + c)
+        max(1 - (dx / a)^p - (dy / b)^p, 0)^2,
+        a = 2^(1/p) (l + l_e) / 2,  b = 2^(1/p) ((w + w_e) / 2 + c)
 
-    (the ellipse through the corners of the two cars' combined rectangle, widened by the
+    (the curve through the corners of the two cars' combined rectangle, widened by the
     lateral ``clearance`` c [m] on each side), with the corner rounded over 0.01. It is 0
-    outside, 1 at the opponent's centre. A soft wall lets the cars a little into the
-    ellipse; c > 0 keeps that little clear of the real rectangles where cars touch when
-    one cuts in front of the other. No clearance is added along the cars: a longer
-    ellipse would hold the ego car further back in the tow.
+    outside, 1 at the opponent's centre. p = 2 is an ellipse: level with the opponent it
+    asks for sqrt(2) = 1.41 times the combined half width between the centres; p = 4
+    hugs the rectangle (1.19 times), which leaves a car room beside another on a narrow
+    track. A soft wall lets the cars a little into it; c > 0 keeps that little clear of
+    the real rectangles where cars touch when one cuts in front of the other. No
+    clearance is added along the cars: a longer wall would hold the ego car further back
+    in the tow.
     """
     if clearance < 0:
         raise ValueError(f"keep_out: clearance must be >= 0, got {clearance}")
+    if exponent not in (2, 4, 6, 8):
+        raise ValueError(f"keep_out: exponent must be 2, 4, 6 or 8, got {exponent}")
     op = ops_for(dx, dy)
-    a = 2**0.5 * 0.5 * (length + ego_length)
-    b = 2**0.5 * (0.5 * (width + ego_width) + clearance)
-    z = 1 - (dx / a) ** 2 - (dy / b) ** 2
+    widen = 2.0 ** (1.0 / exponent)
+    a = widen * 0.5 * (length + ego_length)
+    b = widen * (0.5 * (width + ego_width) + clearance)
+    half = exponent // 2  # (x^2)^(p/2): an even power without abs()
+    z = 1 - ((dx / a) ** 2) ** half - ((dy / b) ** 2) ** half
     return (0.5 * (z + op.sqrt(z**2 + 1e-4))) ** 2
 
 

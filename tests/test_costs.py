@@ -78,6 +78,21 @@ def test_keep_out_is_a_wall_that_does_not_fade_with_relative_speed():
     assert keep_out(-10.0, 0.0, 4.9, 1.93, 4.9, 1.93) < 1e-4  # 10 m behind
 
 
+def test_keep_out_superellipse_hugs_the_rectangle_and_keeps_its_corners():
+    from racing_lib.costs import keep_out
+
+    # Level, 3.2 m apart: inside the ellipse (it needs 1.41 x 2.43 = 3.43 m), outside the
+    # superellipse (1.19 x 2.43 = 2.89 m), clearance 0.5 m.
+    assert keep_out(0.0, 3.2, 4.9, 1.93, 4.9, 1.93, clearance=0.5) > 1e-3
+    assert keep_out(0.0, 3.2, 4.9, 1.93, 4.9, 1.93, clearance=0.5, exponent=4) < 1e-4
+    # Both pass through the corner of the combined rectangle, so a car there is at the edge.
+    for p in (2, 4):
+        assert keep_out(4.9, 1.93, 4.9, 1.93, 4.9, 1.93, exponent=p) < 1e-3
+        assert keep_out(4.0, 1.5, 4.9, 1.93, 4.9, 1.93, exponent=p) > 1e-2
+    with pytest.raises(ValueError, match="exponent"):
+        keep_out(0.0, 0.0, 4.9, 1.93, 4.9, 1.93, exponent=3)
+
+
 def test_costs_take_casadi_symbols():
     x, y = ca.SX.sym("x"), ca.SX.sym("y")
     fn = ca.Function("c", [x, y], [opponent_cost(x, y, 5.0, 4.9, 1.93, W)

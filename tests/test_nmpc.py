@@ -115,7 +115,8 @@ def test_the_lateral_speed_bound_holds_on_the_plan_and_lets_a_slide_shrink(setup
 
 @pytest.mark.parametrize("field, value", [("recovery_after", -1), ("recovery_speed", 0.0),
                                           ("recovery_speed", 1.5),
-                                          ("max_lateral_speed", 0.0)])
+                                          ("max_lateral_speed", 0.0),
+                                          ("keep_out_exponent", 3)])
 def test_bad_recovery_and_slide_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         NMPCOptions(**{field: value})
