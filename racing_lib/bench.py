@@ -12,6 +12,11 @@ Configurations:
 - ``tuned``: the planner's defaults (``NMPCOptions()``): the Euler-curvature Hessian with
   an exact-Hessian retry, shifted multipliers, a small fixed barrier.
 - ``generated``: ``tuned`` with the derivatives compiled from CasADi's C code.
+- ``early``: ``generated`` with IPOPT stopping at its first acceptable iterate
+  (``acceptable_iter`` 1, ``acceptable_tol`` 3e-2, from 3 and 1e-2): most warm solves
+  end after one iteration. Measured over the road lap on a 2-core machine: median 3.25 ms
+  and p95 11.4 ms against 5.00 and 15.3 for ``generated``, the lap 0.043 s (0.06 %)
+  slower, 3 failed steps of 1794 against 2.
 - ``rti``: the real-time iteration of :mod:`racing_lib.rti` (one QP per control step,
   qrqp, with the same compiled derivatives), driven by :func:`racing_lib.rti.race`, the
   simulator's loop on RTI planners. Its record also has the lap time's difference from
@@ -40,6 +45,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "paper": {"hessian": "exact", "tuned": False},
     "tuned": {},
     "generated": {"codegen": True},
+    "early": {"codegen": True, "ipopt": {"acceptable_iter": 1, "acceptable_tol": 3e-2}},
     # Without the edge look-ahead rows: linearised, their second-order extrapolation made
     # the QPs fail (a road lap 17 % slower, 95 failed steps, 220 steps over an edge);
     # without them the lap is within 0.01 % of the full solve's.

@@ -191,8 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "cached), then solve about twice as fast")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
-    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated", "rti"],
-                   help="configurations (racing_lib.bench.CONFIGS; rti: the real-time "
+    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated", "early", "rti"],
+                   help="configurations (racing_lib.bench.CONFIGS; early: generated, "
+                        "stopping at IPOPT's first acceptable iterate; rti: the real-time "
                         "iteration, one QP per step)")
     p.add_argument("--track", default="road", metavar="NAME|FILE")
     p.add_argument("--max-time", type=float, default=None,
