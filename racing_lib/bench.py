@@ -13,14 +13,18 @@ Configurations:
   an exact-Hessian retry, shifted multipliers, a small fixed barrier.
 - ``generated``: ``tuned`` with the derivatives compiled from CasADi's C code.
 - ``early``: ``generated`` with IPOPT stopping at its first acceptable iterate
-  (``acceptable_iter`` 1, ``acceptable_tol`` 3e-2, from 3 and 1e-2): most warm solves
-  end after one iteration. Measured over the road lap on a 2-core machine: median 3.25 ms
-  and p95 11.4 ms against 5.00 and 15.3 for ``generated``, the lap 0.043 s (0.06 %)
-  slower, 3 failed steps of 1794 against 2.
+  (:data:`EARLY_STOP`): most warm solves end after one iteration. Measured over the
+  road lap on a 2-core machine: median 3.33 ms and p95 9.8 ms against 5.1 and 15.4 for
+  ``generated``, the lap 0.025 s (0.035 %) slower, 3 failed steps of 1793 against 2.
+  This is the **default** configuration (:data:`DEFAULT`): the full NMPC with all cost
+  terms and the one-second horizon, set up for real time. The library's own default,
+  ``NMPCOptions()``, stays interpreted, because compiling takes minutes per problem.
 - ``rti``: the real-time iteration of :mod:`racing_lib.rti` (one QP per control step,
   qrqp, with the same compiled derivatives), driven by :func:`racing_lib.rti.race`, the
-  simulator's loop on RTI planners. Its record also has the lap time's difference from
-  the default configuration's in per cent (``lap_time_vs_default_pct``).
+  simulator's loop on RTI planners.
+
+Every configuration but ``tuned`` also has its lap time's difference from ``tuned``'s
+(:data:`REFERENCE`, the converged full solve) in per cent (``lap_time_vs_tuned_pct``).
 
 Timings are wall-clock on whatever else the machine is doing: the configurations run
 one after the other in one process, so a ratio between them is fairer than any single
@@ -41,18 +45,26 @@ from racing_lib.raceline import optimise
 from racing_lib.simulation import OpponentSpec, race
 from racing_lib.track import load
 
+# IPOPT's "acceptable" test passed once instead of 3 times in a row, with looser
+# tolerances (defaults of the planner: 1e-2, 3 iterations; IPOPT's 1e-2 for
+# complementarity), from a barrier of 1e-3 instead of 1e-4: measured over the road lap,
+# 1e-4 needed 11 to 20 iterations in 3 % of the steps, 1e-3 in under 2 %.
+EARLY_STOP: dict[str, Any] = {"acceptable_iter": 1, "acceptable_tol": 3e-2,
+                              "acceptable_compl_inf_tol": 0.1, "mu_init": 1e-3}
+
 CONFIGS: dict[str, dict[str, Any]] = {
     "paper": {"hessian": "exact", "tuned": False},
     "tuned": {},
     "generated": {"codegen": True},
-    "early": {"codegen": True, "ipopt": {"acceptable_iter": 1, "acceptable_tol": 3e-2}},
+    "early": {"codegen": True, "ipopt": EARLY_STOP},
     # Without the edge look-ahead rows: linearised, their second-order extrapolation made
     # the QPs fail (a road lap 17 % slower, 95 failed steps, 220 steps over an edge);
     # without them the lap is within 0.01 % of the full solve's.
     "rti": {"codegen": True, "edge_lookahead": 0.0},
 }
 REAL_TIME = {"rti"}  # configurations driven by the real-time iteration
-DEFAULT = "tuned"
+DEFAULT = "early"  # the top-level solve_ms_median and solve_ms_p95 of the record
+REFERENCE = "tuned"  # the lap the others are compared with
 MISSING: dict[str, str] = {}
 
 
@@ -108,12 +120,12 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
     if DEFAULT in results:
         record["solve_ms_median"] = results[DEFAULT]["solve_ms_median"]
         record["solve_ms_p95"] = results[DEFAULT]["solve_ms_p95"]
-    lap_default = results.get(DEFAULT, {}).get("lap_time_s")
-    for name in REAL_TIME & set(results):
+    lap_reference = results.get(REFERENCE, {}).get("lap_time_s")
+    for name in set(results) - {REFERENCE}:
         lap = results[name]["lap_time_s"]
-        results[name]["lap_time_vs_default_pct"] = (
-            None if lap is None or lap_default is None
-            else round(100.0 * (lap - lap_default) / lap_default, 3))
+        results[name][f"lap_time_vs_{REFERENCE}_pct"] = (
+            None if lap is None or lap_reference is None
+            else round(100.0 * (lap - lap_reference) / lap_reference, 3))
     if "paper" in results:
         base = results["paper"]["solve_ms_median"]
         record["speedup_vs_paper"] = {name: round(base / r["solve_ms_median"], 2)

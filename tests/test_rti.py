@@ -155,7 +155,7 @@ def test_the_indexed_shifts_are_the_planners(setup):
     assert np.array_equal(planner._shifted_lam_g(lam_g), Planner._shifted_lam_g(planner, lam_g))
 
 
-def test_the_bench_record_has_the_rti_and_its_lap_time_against_the_default(
+def test_the_bench_record_has_the_rti_and_its_lap_time_against_the_tuned_solve(
         setup, tmp_path, monkeypatch):
     from shapes import oval
 
@@ -169,8 +169,9 @@ def test_the_bench_record_has_the_rti_and_its_lap_time_against_the_default(
     tuned, real_time = record["configurations"]["tuned"], record["configurations"]["rti"]
     assert tuned["lap_time_s"] and real_time["lap_time_s"]
     expected = 100.0 * (real_time["lap_time_s"] - tuned["lap_time_s"]) / tuned["lap_time_s"]
-    assert real_time["lap_time_vs_default_pct"] == pytest.approx(expected, abs=1e-3)
-    assert abs(real_time["lap_time_vs_default_pct"]) < 0.5
+    assert real_time["lap_time_vs_tuned_pct"] == pytest.approx(expected, abs=1e-3)
+    assert abs(real_time["lap_time_vs_tuned_pct"]) < 0.5
     assert len(real_time["status_per_step"]) == len(real_time["solve_ms"]) == real_time["steps"]
     assert any(s.startswith("RTI_") for s in real_time["status_per_step"])
-    assert "lap_time_vs_default_pct" not in tuned and record["missing"] == {}
+    assert "lap_time_vs_tuned_pct" not in tuned and record["missing"] == {}
+    assert "solve_ms_median" not in record  # the default configuration (early) did not run
