@@ -245,3 +245,22 @@ def test_without_a_compiler_codegen_stays_interpreted(setup, monkeypatch, caplog
         planner.build_all()
     assert "no C compiler" in caplog.text
     assert planner.solve(start_state(line, speed=30.0), 0.0).success
+
+
+def test_the_early_stop_of_the_benchmark_ends_warm_solves_sooner_on_the_same_path(setup):
+    # bench.EARLY_STOP: IPOPT stops at its first acceptable iterate. Driven for 1 s from
+    # the raceline, the warm solves take fewer iterations in all and end within 0.3 m of
+    # the converged planner's path.
+    from racing_lib.bench import EARLY_STOP
+
+    track, line = setup
+    runs = {}
+    for name, ipopt in (("tuned", {}), ("early", EARLY_STOP)):
+        log = drive_laps(line, track, CAR, laps=1, max_time=1.0,
+                         options=NMPCOptions(max_opponents=0, ipopt=ipopt))
+        assert log.summary()["solver_failures"] == 0
+        runs[name] = log
+    tuned, early = (np.asarray(runs[n].iterations[1:]) for n in ("tuned", "early"))
+    assert early.sum() < tuned.sum()
+    gap = np.hypot(*(runs["early"].states[:, :2] - runs["tuned"].states[:, :2]).T)
+    assert gap.max() < 0.3
