@@ -804,6 +804,20 @@ class Planner:
         plan.retried = retried
         return plan
 
+    def planned_states(self, state: Any) -> np.ndarray | None:
+        """The last accepted plan moved one step on to start at ``state``: (N + 1, 6)
+        states [X, Y, phi, v_x, v_y, r]; None before the first plan or after the warm
+        start was dropped (a reset, or the recovery driver)."""
+        if self._z_prev is None:
+            return None
+        shifted = self._shifted(self._z_prev, np.asarray(state, dtype=float).ravel())
+        return shifted[:self._n_x].reshape(-1, N_STATES)
+
+    def warm_start(self) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+        """(z, multipliers) of the last accepted plan, for :meth:`adopt` on a planner of
+        the same configuration (e.g. Algorithm 1's candidate planners)."""
+        return self._z_prev, self._lam_prev
+
     def adopt(self, z: np.ndarray | None, lam: tuple[np.ndarray, np.ndarray] | None) -> None:
         """Take a converged solution (``z`` layout, and its multipliers) as the warm start
         of the next solve, e.g. one of Algorithm 1's candidates; it ends a run of failures."""

@@ -209,7 +209,7 @@ def _worker_solve(args: tuple[Any, ...]) -> tuple[Plan, np.ndarray | None, Any]:
     planner = _WORKER["planner"]
     planner.reset()
     plan = planner.solve(*args)
-    return plan, planner._z_prev, planner._lam_prev
+    return (plan, *planner.warm_start())
 
 
 class OvertakingPlanner:
@@ -267,7 +267,7 @@ class OvertakingPlanner:
             planner = self._candidate_planner(side)
             planner.reset()
             plan = planner.solve(*args[side])
-            results[side] = plan, planner._z_prev, planner._lam_prev
+            results[side] = (plan, *planner.warm_start())
         return results
 
     def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
@@ -291,10 +291,11 @@ class OvertakingPlanner:
         target = near = None
         if in_view:
             # The previous plan's N - 1 steps; before the first plan, the straight guess.
-            planned = (self.main._shifted(self.main._z_prev, state)
-                       if self.main._z_prev is not None
-                       else self.main.initial_guess(state, s0, u_prev))
-            xy = planned[:self.main._n_x].reshape(-1, N_STATES)[:opt.horizon, :2]
+            planned = self.main.planned_states(state)
+            if planned is None:
+                guess = self.main.initial_guess(state, s0, u_prev)
+                planned = guess[:N_STATES * (opt.horizon + 1)].reshape(-1, N_STATES)
+            xy = planned[:opt.horizon, :2]
             near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
             target = None if near is None else seen[near]
         if target is None:

@@ -580,15 +580,14 @@ class RTIOvertakingPlanner(OvertakingPlanner):
         main = self.main
         assert isinstance(main, RTIPlanner)
         main.full_solve = False
-        if self.rti.full_solve_near_target and main._z_prev is not None:
+        if self.rti.full_solve_near_target and main.warm_start()[0] is not None:
             # The same test as Algorithm 1's, on the same shifted plan.
             x = np.asarray(state, dtype=float).ravel()
             seen = detected(x, opponents, self.overtaking.sensor_range)
             seen.sort(key=lambda i: np.hypot(opponents[i].x - x[0], opponents[i].y - x[1]))
             in_view = [opponents[i] for i in seen[:self.options.max_opponents]]
             if in_view:
-                planned = main._shifted(main._z_prev, x)
-                xy = planned[:main._n_x].reshape(-1, N_STATES)[:self.options.horizon, :2]
+                xy = main.planned_states(x)[:self.options.horizon, :2]
                 main.full_solve = closest_in_vicinity(
                     xy, in_view, self.options.dt, self.overtaking.vicinity) is not None
         return super().step(state, s0, u_prev, opponents, ids, alpha_cd)

@@ -487,9 +487,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                                  predict_along(line, s_now[i], lateral[i], speeds[i],
                                                n_predict, dt)))
         alpha_plan = None
-        if drafting and planner.main._z_prev is not None and seen:
-            planned = planner.main._shifted(planner.main._z_prev, x[0])
-            X = planned[:planner.main._n_x].reshape(N + 1, -1)
+        X = planner.main.planned_states(x[0]) if drafting and seen else None
+        if X is not None:
             forecasts = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
             alpha_plan = tow_factors(X[:N], forecasts, car.length, drafting_params)
         t0 = time.perf_counter()
