@@ -117,7 +117,8 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
     record: dict[str, Any] = {"track": track.name, "scenario": "one lap, one opponent at "
                               "85 % of the raceline speed starting 40 m ahead",
                               "configurations": results, "missing": MISSING}
-    if DEFAULT in results:
+    if DEFAULT in results:  # without it, the record has no top-level figures
+        record["default_configuration"] = DEFAULT
         record["solve_ms_median"] = results[DEFAULT]["solve_ms_median"]
         record["solve_ms_p95"] = results[DEFAULT]["solve_ms_p95"]
     lap_reference = results.get(REFERENCE, {}).get("lap_time_s")

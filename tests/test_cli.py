@@ -107,13 +107,21 @@ def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, mo
     monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
     track_csv = tmp_path / "oval.csv"
     oval().to_csv(track_csv)
+    from racing_lib import bench
+
+    # The default configuration with interpreted derivatives: compiling them would take
+    # minutes in a fresh cache.
+    monkeypatch.setitem(bench.CONFIGS, "early", {"ipopt": bench.EARLY_STOP})
     status, out, err = run(capsys, "bench", "--track", str(track_csv), "--configs", "paper",
-                           "tuned", "--max-time", "1.0", "--json")
+                           "tuned", "early", "--max-time", "1.0", "--json")
     assert status == 0, err
     result = json.loads(out)
-    assert set(result["configurations"]) == {"paper", "tuned"}
-    tuned = result["configurations"]["tuned"]
-    assert result["solve_ms_median"] == tuned["solve_ms_median"]
+    assert set(result["configurations"]) == {"paper", "tuned", "early"}
+    tuned, early = result["configurations"]["tuned"], result["configurations"]["early"]
+    assert result["default_configuration"] == "early"
+    assert (result["solve_ms_median"], result["solve_ms_p95"]) == (
+        early["solve_ms_median"], early["solve_ms_p95"])
+    assert "lap_time_vs_tuned_pct" in early and "lap_time_vs_tuned_pct" not in tuned
     assert tuned["steps"] == 25 and sum(tuned["statuses"].values()) == 25
     assert result["missing"] == {}  # the real-time iteration is built (issue 6)
     assert result["speedup_vs_paper"]["paper"] == 1.0
