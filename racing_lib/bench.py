@@ -14,8 +14,9 @@ Configurations:
 - ``generated``: ``tuned`` with the derivatives compiled from CasADi's C code.
 - ``early``: ``generated`` with IPOPT stopping at its first acceptable iterate
   (:data:`EARLY_STOP`): most warm solves end after one iteration. Measured over the
-  road lap on a 2-core machine: median 3.33 ms and p95 9.8 ms against 5.1 and 15.4 for
-  ``generated``, the lap 0.025 s (0.035 %) slower, 3 failed steps of 1793 against 2.
+  road lap on a 2-core machine (``racing-lib bench --json``): median 3.21 ms and p95
+  9.75 ms against 5.16 and 15.1 for ``generated``, the lap 0.019 s (0.027 %) slower than
+  ``tuned``'s, 2 failed steps of 1793 as for ``tuned``.
   This is the **default** configuration (:data:`DEFAULT`): the full NMPC with all cost
   terms and the one-second horizon, set up for real time. The library's own default,
   ``NMPCOptions()``, stays interpreted, because compiling takes minutes per problem.
@@ -47,10 +48,13 @@ from racing_lib.track import load
 
 # IPOPT's "acceptable" test passed once instead of 3 times in a row, with looser
 # tolerances (defaults of the planner: 1e-2, 3 iterations; IPOPT's 1e-2 for
-# complementarity), from a barrier of 1e-3 instead of 1e-4: measured over the road lap,
-# 1e-4 needed 11 to 20 iterations in 3 % of the steps, 1e-3 in under 2 %.
+# complementarity), from a barrier of 1e-3 instead of 1e-4 (measured over the road lap:
+# with 1e-4, 3 % of the steps needed 11 to 20 iterations, with 1e-3 under 2 %), and no
+# second-order corrections in the line search (they made the slow solves slower: p95
+# 9.3 ms without them against 9.8 ms with them, the same lap to 0.01 s).
 EARLY_STOP: dict[str, Any] = {"acceptable_iter": 1, "acceptable_tol": 3e-2,
-                              "acceptable_compl_inf_tol": 0.1, "mu_init": 1e-3}
+                              "acceptable_compl_inf_tol": 0.1, "mu_init": 1e-3,
+                              "max_soc": 0}
 
 CONFIGS: dict[str, dict[str, Any]] = {
     "paper": {"hessian": "exact", "tuned": False},
