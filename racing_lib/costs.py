@@ -133,6 +133,9 @@ def drafting_cost(dx: Any, dy: Any, w: CostWeights) -> Any:
 SMOOTH_SLIP = 0.005  # rad, smoothing of the corner of max(|alpha| - alpha_safe, 0)
 
 
+KEEP_OUT_EXPONENTS = (2, 4, 6, 8)  # even powers: the wall needs no abs()
+
+
 def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
              ego_width: float, clearance: float = 0.0, exponent: int = 2) -> Any:
     """A wall around an opponent (ours, not the paper's): squared depth into a superellipse.
@@ -156,8 +159,9 @@ def keep_out(dx: Any, dy: Any, length: float, width: float, ego_length: float,
     """
     if clearance < 0:
         raise ValueError(f"keep_out: clearance must be >= 0, got {clearance}")
-    if exponent not in (2, 4, 6, 8):
-        raise ValueError(f"keep_out: exponent must be 2, 4, 6 or 8, got {exponent}")
+    if exponent not in KEEP_OUT_EXPONENTS:
+        raise ValueError(f"keep_out: exponent must be one of {KEEP_OUT_EXPONENTS}, "
+                         f"got {exponent}")
     op = ops_for(dx, dy)
     widen = 2.0 ** (1.0 / exponent)
     a = widen * 0.5 * (length + ego_length)

@@ -203,9 +203,9 @@ class NMPCOptions:
                              f"got {self.max_lateral_speed}")
         if self.recovery_after < 0:
             raise ValueError(f"NMPCOptions.recovery_after must be >= 0, got {self.recovery_after}")
-        if self.keep_out_exponent not in (2, 4, 6, 8):
-            raise ValueError(f"NMPCOptions.keep_out_exponent must be 2, 4, 6 or 8, "
-                             f"got {self.keep_out_exponent}")
+        if self.keep_out_exponent not in costs.KEEP_OUT_EXPONENTS:
+            raise ValueError(f"NMPCOptions.keep_out_exponent must be one of "
+                             f"{costs.KEEP_OUT_EXPONENTS}, got {self.keep_out_exponent}")
         if not 0.0 < self.recovery_speed <= 1.0:
             raise ValueError(f"NMPCOptions.recovery_speed must be in (0, 1], "
                              f"got {self.recovery_speed}")
@@ -810,8 +810,12 @@ class Planner:
         start was dropped (a reset, or the recovery driver)."""
         if self._z_prev is None:
             return None
-        shifted = self._shifted(self._z_prev, np.asarray(state, dtype=float).ravel())
-        return shifted[:self._n_x].reshape(-1, N_STATES)
+        return self.states_of(self._shifted(self._z_prev,
+                                            np.asarray(state, dtype=float).ravel()))
+
+    def states_of(self, z: np.ndarray) -> np.ndarray:
+        """The (N + 1, 6) states of a vector in the NLP's ``z`` layout."""
+        return z[:self._n_x].reshape(-1, N_STATES)
 
     def warm_start(self) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
         """(z, multipliers) of the last accepted plan, for :meth:`adopt` on a planner of

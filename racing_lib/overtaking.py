@@ -293,8 +293,7 @@ class OvertakingPlanner:
             # The previous plan's N - 1 steps; before the first plan, the straight guess.
             planned = self.main.planned_states(state)
             if planned is None:
-                guess = self.main.initial_guess(state, s0, u_prev)
-                planned = guess[:N_STATES * (opt.horizon + 1)].reshape(-1, N_STATES)
+                planned = self.main.states_of(self.main.initial_guess(state, s0, u_prev))
             xy = planned[:opt.horizon, :2]
             near = closest_in_vicinity(xy, in_view, opt.dt, ot.vicinity)
             target = None if near is None else seen[near]
