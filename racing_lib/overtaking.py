@@ -24,9 +24,14 @@ horizon, both candidates often end in the same local minimum. The direction that
 stored (and reported) is therefore the side the optimised plan actually passes on
 (:func:`passing_side`), and ``Decision.distinct`` says whether the two candidates ended
 on different sides, i.e. whether there was a choice at all. With a stored direction the
-warm-started plan is kept only while it stays on that side; if it drifts to the other
-one, the stored side's pursuit trajectory is optimised instead (the paper sets up the
-initial trajectory from the stored direction at every step).
+warm-started plan is kept only while it stays on that side, or stays behind the target
+all through the horizon (:func:`stays_behind`: such a plan, braking behind the target,
+has not taken a side, and its closest stage may lie on either); if it drifts to the
+other side, the stored side's pursuit trajectory is optimised instead (the paper sets up
+the initial trajectory from the stored direction at every step). Before the "stays
+behind" case, a plan braking behind the target read as a drift, the decision was taken
+afresh, and the car changed sides behind the target: in chapter 6's scenario 19 it
+then took the inside of a hairpin and was squeezed against the apex.
 """
 
 from __future__ import annotations
@@ -134,6 +139,17 @@ def passing_side(states: np.ndarray, target: Opponent, dt: float) -> str:
     dy = -np.sin(phi) * (states[k, 0] - forecast[k, 0]) + np.cos(phi) * (states[k, 1]
                                                                        - forecast[k, 1])
     return "left" if dy >= 0.0 else "right"
+
+
+def stays_behind(states: np.ndarray, target: Opponent, dt: float, ego_length: float) -> bool:
+    """Whether a plan (rows x, y, ... per stage) keeps the ego car's nose behind the
+    target's predicted tail at every stage (centres more than the two half lengths apart
+    along the target's heading): such a plan has not taken a side yet."""
+    forecast = target.forecast(len(states) - 1, dt)
+    phi = forecast[:, 2]
+    dx = (np.cos(phi) * (states[:, 0] - forecast[:, 0])
+          + np.sin(phi) * (states[:, 1] - forecast[:, 1]))
+    return bool(np.all(dx < -0.5 * (target.length + ego_length)))
 
 
 def closed_sides(target: Opponent, track: Track, ego_width: float, horizon_s: float,
@@ -328,9 +344,14 @@ class OvertakingPlanner:
             return pursuit_trajectory(state, u_prev, o, side, offset, self.line, self.car,
                                       opt, s0)
 
+        def keeps(plan: Plan, side: str) -> bool:
+            """The plan passes on ``side``, or has not taken a side yet."""
+            return (passing_side(plan.states, in_view[at], opt.dt) == side
+                    or stays_behind(plan.states, in_view[at], opt.dt, self.car.length))
+
         if stored is not None:
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
-            if plan.success and passing_side(plan.states, in_view[at], opt.dt) == stored:
+            if plan.success and keeps(plan, stored):
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
             # The warm start drifted to the other side (or failed): optimise the stored
@@ -338,7 +359,7 @@ class OvertakingPlanner:
             results = self._solve_sides((stored,), {stored: (state, s0, u_prev, in_view,
                                                              alpha_cd, guess(stored))})
             plan, z, lam = results[stored]
-            if plan.success and passing_side(plan.states, in_view[at], opt.dt) == stored:
+            if plan.success and keeps(plan, stored):
                 self.main.adopt(z, lam)
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)

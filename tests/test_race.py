@@ -101,6 +101,26 @@ def test_algorithm_1_stores_the_side_and_reuses_it_for_the_same_target(setup):
     assert planner.memory == {7: decided.direction}
 
 
+def test_a_plan_that_stays_behind_the_target_has_taken_no_side():
+    from racing_lib.overtaking import passing_side, stays_behind
+
+    # A target at 20 m/s along x, and plans 1 m to its left, N = 25 stages of 0.04 s.
+    target = Opponent(0.0, 0.0, 0.0, 20.0)
+    t = 0.04 * np.arange(26)
+    braking = np.column_stack([-20.0 + 15.0 * t, np.full(26, 1.0)])  # slower: stays back
+    alongside = np.column_stack([-20.0 + 40.0 * t, np.full(26, 1.0)])  # catches up
+    assert stays_behind(braking, target, 0.04, CAR.length)
+    assert not stays_behind(alongside, target, 0.04, CAR.length)
+    assert passing_side(braking, target, 0.04) == passing_side(alongside, target, 0.04) == "left"
+    # The nose 1 cm from the tail at the last stage still counts as behind; 1 cm past, not.
+    gap = 0.5 * (target.length + CAR.length)
+    last_x = 20.0 * t[-1]
+    for nose, behind in ((-0.01, True), (0.01, False)):
+        plan = braking.copy()
+        plan[-1, 0] = last_x - gap + nose
+        assert stays_behind(plan, target, 0.04, CAR.length) is behind
+
+
 def test_a_side_closes_when_the_target_runs_near_that_edge(setup):
     from racing_lib.overtaking import closed_sides
 
