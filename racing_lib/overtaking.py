@@ -24,14 +24,17 @@ horizon, both candidates often end in the same local minimum. The direction that
 stored (and reported) is therefore the side the optimised plan actually passes on
 (:func:`passing_side`), and ``Decision.distinct`` says whether the two candidates ended
 on different sides, i.e. whether there was a choice at all. With a stored direction the
-warm-started plan is kept only while it stays on that side, or stays behind the target
-all through the horizon (:func:`stays_behind`: such a plan, braking behind the target,
-has not taken a side, and its closest stage may lie on either); if it drifts to the
-other side, the stored side's pursuit trajectory is optimised instead (the paper sets up
-the initial trajectory from the stored direction at every step). Before the "stays
-behind" case, a plan braking behind the target read as a drift, the decision was taken
-afresh, and the car changed sides behind the target: in chapter 6's scenario 19 it
-then took the inside of a hairpin and was squeezed against the apex.
+warm-started plan is kept only while it stays on that side, or brakes behind the target
+all through the horizon (:func:`keeps_side`: such a plan has not taken a side, and its
+closest stage, right behind the target at the end of the horizon, may lie on either);
+if it drifts to the other side, the stored side's pursuit trajectory is optimised
+instead (the paper sets up the initial trajectory from the stored direction at every
+step). Before the braking case, a plan braking behind the target read as a drift, the
+decision was taken afresh, and the car changed sides behind the target: in chapter 6's
+scenario 19 it then took the inside of a hairpin and was squeezed against the apex. A
+plan that stays behind while it accelerates still counts as a drift: far behind, every
+plan stays behind, and holding the side there kept the bench lap's car 8 s behind its
+target on the side it could not pass on (lap 73.49 s instead of 71.70 s).
 """
 
 from __future__ import annotations
@@ -150,6 +153,18 @@ def stays_behind(states: np.ndarray, target: Opponent, dt: float, ego_length: fl
     dx = (np.cos(phi) * (states[:, 0] - forecast[:, 0])
           + np.sin(phi) * (states[:, 1] - forecast[:, 1]))
     return bool(np.all(dx < -0.5 * (target.length + ego_length)))
+
+
+def keeps_side(states: np.ndarray, target: Opponent, side: str, dt: float,
+               ego_length: float) -> bool:
+    """Whether a plan (rows x, y, phi, v_x, v_y, r per stage) keeps to the stored ``side``
+    of ``target``: it passes on that side (:func:`passing_side`), or it brakes behind the
+    target all through the horizon (it ends slower than it starts and
+    :func:`stays_behind`), which takes no side."""
+    if passing_side(states, target, dt) == side:
+        return True
+    speeds = np.hypot(states[:, 3], states[:, 4])
+    return bool(speeds[-1] < speeds[0]) and stays_behind(states, target, dt, ego_length)
 
 
 def closed_sides(target: Opponent, track: Track, ego_width: float, horizon_s: float,
@@ -344,14 +359,10 @@ class OvertakingPlanner:
             return pursuit_trajectory(state, u_prev, o, side, offset, self.line, self.car,
                                       opt, s0)
 
-        def keeps(plan: Plan, side: str) -> bool:
-            """The plan passes on ``side``, or has not taken a side yet."""
-            return (passing_side(plan.states, in_view[at], opt.dt) == side
-                    or stays_behind(plan.states, in_view[at], opt.dt, self.car.length))
-
         if stored is not None:
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
-            if plan.success and keeps(plan, stored):
+            if plan.success and keeps_side(plan.states, in_view[at], stored, opt.dt,
+                                              self.car.length):
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
             # The warm start drifted to the other side (or failed): optimise the stored
@@ -359,7 +370,8 @@ class OvertakingPlanner:
             results = self._solve_sides((stored,), {stored: (state, s0, u_prev, in_view,
                                                              alpha_cd, guess(stored))})
             plan, z, lam = results[stored]
-            if plan.success and keeps(plan, stored):
+            if plan.success and keeps_side(plan.states, in_view[at], stored, opt.dt,
+                                              self.car.length):
                 self.main.adopt(z, lam)
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)

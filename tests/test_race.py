@@ -121,6 +121,25 @@ def test_a_plan_that_stays_behind_the_target_has_taken_no_side():
         assert stays_behind(plan, target, 0.04, CAR.length) is behind
 
 
+def test_a_stored_side_holds_while_the_plan_brakes_behind_the_target():
+    from racing_lib.overtaking import keeps_side
+
+    target = Opponent(0.0, 0.0, 0.0, 20.0)
+    t = 0.04 * np.arange(26)
+
+    def plan(x0: float, v0: float, accel: float) -> np.ndarray:
+        """States 1 m left of the target's line, speed v0 + accel t along x."""
+        x = x0 + v0 * t + 0.5 * accel * t**2
+        zeros = np.zeros(26)
+        return np.column_stack([x, np.ones(26), zeros, v0 + accel * t, zeros, zeros])
+
+    braking, accelerating = plan(-20.0, 25.0, -8.0), plan(-30.0, 25.0, 3.0)
+    # Both stay behind and come closest on the left; only the braking one takes no side.
+    assert keeps_side(braking, target, "right", 0.04, CAR.length)
+    assert not keeps_side(accelerating, target, "right", 0.04, CAR.length)
+    assert keeps_side(accelerating, target, "left", 0.04, CAR.length)
+
+
 def test_a_side_closes_when_the_target_runs_near_that_edge(setup):
     from racing_lib.overtaking import closed_sides
 
