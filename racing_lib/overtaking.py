@@ -78,7 +78,10 @@ class OvertakingOptions:
             ego car, braking at the limit behind a slower car, dodges to the closing
             side whatever side was chosen), and it removes a candidate from most turns.
             With the slide bound (``NMPCOptions.max_lateral_speed``), 1 s and 2 s moved
-            the batch's collisions to other scenarios and did not remove them.
+            the batch's collisions to other scenarios and did not remove them. (All
+            measured before :func:`keeps_side`: the dodge was the memory restarting the
+            choice of side behind the target, and with that fixed scenario 19 passes
+            without the check.)
         closing_margin: room beyond the ego car's width that a side must keep [m].
     """
 
