@@ -33,8 +33,8 @@ step). Before the braking case, a plan braking behind the target read as a drift
 decision was taken afresh, and the car changed sides behind the target: in chapter 6's
 scenario 19 it then took the inside of a hairpin and was squeezed against the apex. A
 plan that stays behind while it accelerates still counts as a drift: far behind, every
-plan stays behind, and holding the side there kept the bench lap's car 8 s behind its
-target on the side it could not pass on (lap 73.49 s instead of 71.70 s).
+plan stays behind, and holding the side there kept the bench lap's car behind its
+target for 8 s, on the side it could not pass on (lap 73.49 s instead of 71.70 s).
 """
 
 from __future__ import annotations
@@ -365,7 +365,7 @@ class OvertakingPlanner:
         if stored is not None:
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
             if plan.success and keeps_side(plan.states, in_view[at], stored, opt.dt,
-                                              self.car.length):
+                                           self.car.length):
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
             # The warm start drifted to the other side (or failed): optimise the stored
@@ -374,7 +374,7 @@ class OvertakingPlanner:
                                                              alpha_cd, guess(stored))})
             plan, z, lam = results[stored]
             if plan.success and keeps_side(plan.states, in_view[at], stored, opt.dt,
-                                              self.car.length):
+                                           self.car.length):
                 self.main.adopt(z, lam)
                 self._record(stored)
                 return Decision(plan, target, stored, {stored: plan}, True)
