@@ -138,9 +138,10 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     """Solve-time figures of each solver configuration on the same closed-loop lap."""
-    from racing_lib.bench import run
+    from racing_lib.bench import CONFIGS, run
 
-    return run(tuple(args.configs), args.track, args.max_time, progress=True)
+    configs = tuple(args.configs or CONFIGS)  # by default every configuration
+    return run(configs, args.track, args.max_time, progress=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -191,10 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "cached), then solve about twice as fast")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
-    p.add_argument("--configs", nargs="+", default=["paper", "tuned", "generated", "early", "rti"],
-                   help="configurations (racing_lib.bench.CONFIGS; early: generated, "
-                        "stopping at IPOPT's first acceptable iterate; rti: the real-time "
-                        "iteration, one QP per step)")
+    p.add_argument("--configs", nargs="+", default=None,
+                   help="configurations (default: all of racing_lib.bench.CONFIGS; early: "
+                        "generated, stopping at IPOPT's first acceptable iterate; rti: the "
+                        "real-time iteration, one QP per step)")
     p.add_argument("--track", default="road", metavar="NAME|FILE")
     p.add_argument("--max-time", type=float, default=None,
                    help="stop each run after this many simulated seconds")

@@ -280,6 +280,13 @@ class OvertakingPlanner:
             self._pool.shutdown()
             self._pool = None
 
+    def in_view(self, state: np.ndarray, opponents: list[Opponent]) -> list[int]:
+        """Indices of the opponents the NMPC holds: those within the sensor range,
+        nearest first, at most ``max_opponents`` of them."""
+        seen = detected(state, opponents, self.overtaking.sensor_range)
+        seen.sort(key=lambda i: np.hypot(opponents[i].x - state[0], opponents[i].y - state[1]))
+        return seen[:self.options.max_opponents]
+
     def _candidate_planner(self, side: str) -> Planner:
         if side not in self._candidates:
             self._candidates[side] = Planner(self.line, self.track, self.car, self.options,
@@ -317,10 +324,7 @@ class OvertakingPlanner:
         u_prev = np.asarray(u_prev, dtype=float).ravel()
         ids = list(range(len(opponents))) if ids is None else list(ids)
         opt, ot = self.options, self.overtaking
-        seen = detected(state, opponents, ot.sensor_range)
-        # The nearest opponents in view are the ones the NMPC can hold.
-        seen.sort(key=lambda i: np.hypot(opponents[i].x - state[0], opponents[i].y - state[1]))
-        seen = seen[:opt.max_opponents]
+        seen = self.in_view(state, opponents)
         in_view = [opponents[i] for i in seen]
         target = near = None
         if in_view:

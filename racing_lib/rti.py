@@ -74,7 +74,6 @@ from racing_lib.overtaking import (
     OvertakingOptions,
     OvertakingPlanner,
     closest_in_vicinity,
-    detected,
 )
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
@@ -580,16 +579,15 @@ class RTIOvertakingPlanner(OvertakingPlanner):
         main = self.main
         assert isinstance(main, RTIPlanner)
         main.full_solve = False
-        if self.rti.full_solve_near_target and main.warm_start()[0] is not None:
+        x = np.asarray(state, dtype=float).ravel()
+        planned = main.planned_states(x) if self.rti.full_solve_near_target else None
+        if planned is not None:
             # The same test as Algorithm 1's, on the same shifted plan.
-            x = np.asarray(state, dtype=float).ravel()
-            seen = detected(x, opponents, self.overtaking.sensor_range)
-            seen.sort(key=lambda i: np.hypot(opponents[i].x - x[0], opponents[i].y - x[1]))
-            in_view = [opponents[i] for i in seen[:self.options.max_opponents]]
+            in_view = [opponents[i] for i in self.in_view(x, opponents)]
             if in_view:
-                xy = main.planned_states(x)[:self.options.horizon, :2]
                 main.full_solve = closest_in_vicinity(
-                    xy, in_view, self.options.dt, self.overtaking.vicinity) is not None
+                    planned[:self.options.horizon, :2], in_view, self.options.dt,
+                    self.overtaking.vicinity) is not None
         return super().step(state, s0, u_prev, opponents, ids, alpha_cd)
 
     def _candidate_planner(self, side: str) -> Planner:
