@@ -13,6 +13,7 @@ Modules, one idea each, following the paper's sections:
 - :mod:`racing_lib.nmpc`       the local NMPC (Eq. 10), built once, solved warm-started
 - :mod:`racing_lib.tracking`   pure pursuit and a speed controller (the opponents' driver)
 - :mod:`racing_lib.overtaking` Algorithm 1: vicinity check, left/right candidates, memory
+- :mod:`racing_lib.safety`     a check of each plan against the opponents (ours, opt-in)
 - :mod:`racing_lib.simulation` closed-loop laps and the multi-car race
 - :mod:`racing_lib.plotting`   one look for every figure
 - :mod:`racing_lib.cli`        the ``racing-lib`` command

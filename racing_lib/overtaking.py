@@ -39,6 +39,7 @@ target for 8 s, on the side it could not pass on (lap 73.49 s instead of 71.70 s
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -113,6 +114,7 @@ class Decision:
     candidates: dict[str, Plan]  # the plans optimised this step, by initial side
     reused: bool  # the direction came from the memory
     distinct: bool = False  # the two candidates ended on different sides of the target
+    verified: bool = True  # the plan passed the caller's check (or there was none)
 
 
 def detected(state: np.ndarray, opponents: list[Opponent], sensor_range: float) -> list[int]:
@@ -312,14 +314,65 @@ class OvertakingPlanner:
         return results
 
     def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
-             ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
+             ids: list[int] | None = None, alpha_cd: Any = None,
+             verify: Callable[[np.ndarray], bool] | None = None) -> Decision:
         """One control step of Algorithm 1.
 
         Args:
             state, s0, u_prev, alpha_cd: as for :meth:`Planner.solve`.
             opponents: every opponent (the sensor range is applied here).
             ids: a stable identity per opponent (default: its index), for the memory.
+            verify: a check of a plan's (N + 1, 6) states (ours, e.g.
+                :meth:`racing_lib.safety.PlanCheck.verified`). A plan that fails it is
+                not kept: both sides of the target (or of the nearest opponent in view)
+                are optimised afresh and the cheaper one that passes wins, as Algorithm 1
+                keeps the cheaper candidate; if neither passes, the decision is marked
+                ``verified=False`` for the caller's fallback.
         """
+        decision = self._decide(state, s0, u_prev, opponents, ids, alpha_cd)
+        if verify is None or verify(decision.plan.states):
+            return decision
+        return self._verified_candidate(decision, state, s0, u_prev, opponents, ids,
+                                        alpha_cd, verify)
+
+    def _verified_candidate(self, decision: Decision, state: Any, s0: float, u_prev: Any,
+                            opponents: list[Opponent], ids: list[int] | None,
+                            alpha_cd: Any, verify: Callable[[np.ndarray], bool]) -> Decision:
+        state = np.asarray(state, dtype=float).ravel()
+        u_prev = np.asarray(u_prev, dtype=float).ravel()
+        seen = self.in_view(state, opponents)
+        target = decision.target if decision.target is not None else (seen[0] if seen
+                                                                      else None)
+        if target is None:
+            decision.verified = False
+            return decision
+        in_view = [opponents[i] for i in seen]
+        o = opponents[target]
+        offset = self.overtaking.side_factor * 0.5 * (o.width + self.car.width)
+        args = {side: (state, s0, u_prev, in_view, alpha_cd,
+                       pursuit_trajectory(state, u_prev, o, side, offset, self.line,
+                                          self.car, self.options, s0))
+                for side in SIDES}
+        results = self._solve_sides(SIDES, args)
+        plans = {side: r[0] for side, r in results.items()}
+        good = [side for side in SIDES if plans[side].success and verify(plans[side].states)]
+        if not good:
+            decision.verified = False
+            return decision
+        best = min(good, key=lambda side: plans[side].cost)
+        _, z, lam = results[best]
+        self.main.adopt(z, lam)
+        direction = passing_side(plans[best].states, o, self.options.dt)
+        target_id = target if ids is None else ids[target]
+        self.memory = {target_id: direction}
+        self._last_target = target_id
+        self._record(direction)
+        return Decision(plans[best], target, direction, plans, False,
+                        distinct=len({passing_side(plans[s].states, o, self.options.dt)
+                                      for s in good}) == 2)
+
+    def _decide(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
+                ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
         state = np.asarray(state, dtype=float).ravel()
         u_prev = np.asarray(u_prev, dtype=float).ravel()
         ids = list(range(len(opponents))) if ids is None else list(ids)

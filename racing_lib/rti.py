@@ -53,6 +53,7 @@ planners (the simulator has no argument for another planner).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -572,7 +573,8 @@ class RTIOvertakingPlanner(OvertakingPlanner):
         self.main = RTIPlanner(line, track, car, self.options, share=ipopt_main, rti=self.rti)
 
     def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
-             ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
+             ids: list[int] | None = None, alpha_cd: Any = None,
+             verify: Callable[[np.ndarray], bool] | None = None) -> Decision:
         """Algorithm 1's step (see :meth:`OvertakingPlanner.step`), with the main
         planner's full solve while a target is in the vicinity (if the RTI options
         ask for it)."""
@@ -588,7 +590,7 @@ class RTIOvertakingPlanner(OvertakingPlanner):
                 main.full_solve = closest_in_vicinity(
                     planned[:self.options.horizon, :2], in_view, self.options.dt,
                     self.overtaking.vicinity) is not None
-        return super().step(state, s0, u_prev, opponents, ids, alpha_cd)
+        return super().step(state, s0, u_prev, opponents, ids, alpha_cd, verify)
 
     def _candidate_planner(self, side: str) -> Planner:
         if side not in self._candidates:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from racing_lib.nmpc import NMPCOptions, Opponent, Planner, predict_along
 from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
 from racing_lib.params import DraftingParams, VehicleParams
 from racing_lib.raceline import Raceline
+from racing_lib.safety import PlanCheck, SafetyOptions, car_corners, rectangles_overlap
 from racing_lib.track import Track
 from racing_lib.tracking import LineFollower
 from racing_lib.vehicle import model
@@ -269,27 +271,6 @@ class OpponentSpec:
     car: VehicleParams | None = None
 
 
-def car_corners(state: Any, length: float, width: float) -> np.ndarray:
-    """(4, 2) corners of a car's rectangle, centred on its reference point [m]."""
-    x, y, phi = float(state[0]), float(state[1]), float(state[2])
-    c, s = np.cos(phi), np.sin(phi)
-    half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * (0.5 * length, 0.5 * width)
-    return np.column_stack([x + c * half[:, 0] - s * half[:, 1],
-                            y + s * half[:, 0] + c * half[:, 1]])
-
-
-def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Do two convex quadrilaterals ((4, 2) corners each) overlap? Separating axes."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        for ex, ey in edges:
-            axis = np.array([-ey, ex])
-            pa, pb = a @ axis, b @ axis
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-    return True
-
-
 def tow_factor(follower: np.ndarray, leaders: list[np.ndarray], length: float,
                drafting: DraftingParams) -> float:
     """alpha_cd of a car from the cars around it: the strongest tow of any car ahead.
@@ -403,6 +384,9 @@ class RaceLog:
         }
 
 
+SAFETY_PREDICTION_STEPS = 50  # control periods the opponents are forecast past the plan
+
+
 def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[OpponentSpec],
          laps: int = 1, options: NMPCOptions | None = None,
          overtaking: OvertakingOptions | None = None, drafting: bool = True,
@@ -411,7 +395,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
          progress: bool = False,
          stop: Callable[[list[float]], bool] | None = None,
          planner: OvertakingPlanner | None = None,
-         start_speed: float | None = None) -> RaceLog:
+         start_speed: float | None = None,
+         safety: SafetyOptions | None = None) -> RaceLog:
     """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
 
     Every car is the same model (each with its own parameters), integrated with
@@ -439,7 +424,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         planner = OvertakingPlanner(line, track, car, options, overtaking)
     # Opponents are predicted over the NMPC's horizon, or as far as Algorithm 1 looks for
     # a side that closes, if that is further.
-    n_predict = max(N, int(np.ceil(planner.overtaking.closing_time / dt)))
+    check = None if safety is None else PlanCheck(car, dt, safety, line)
+    extra = 0 if safety is None else SAFETY_PREDICTION_STEPS
+    n_predict = max(N + extra, int(np.ceil(planner.overtaking.closing_time / dt)))
     planner.main.build_all()
     build_s = time.perf_counter() - build_t0
     wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
@@ -462,6 +449,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     tows: list[list[float]] = [[] for _ in cars]
     solve_s, success, retried, directions, statuses = [], [], [], [], []
     recoveries = 0  # steps of this race on which the raceline driver steered
+    brake_steps = 0  # steps on which the plan check refused the plan (full braking)
     iterations = []
     lap_times: list[list[float]] = [[] for _ in cars]
     lap_t0 = [0.0] * n_cars
@@ -492,8 +480,11 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             forecasts = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
             alpha_plan = tow_factors(X[:N], forecasts, car.length, drafting_params)
         t0 = time.perf_counter()
+        verify = None
+        if check is not None and seen:
+            verify = partial(check.verified, opponents=seen, extra_steps=extra)
         decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
-                                alpha_cd=alpha_plan)
+                                alpha_cd=alpha_plan, verify=verify)
         solve_s.append(time.perf_counter() - t0)
         plan = decision.plan
         success.append(plan.success)
@@ -502,7 +493,11 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
-        u = [plan.u if plan.success or k > 0 else np.zeros(2)]
+        u_ego = plan.u if plan.success or k > 0 else np.zeros(2)
+        if check is not None and not decision.verified:
+            u_ego, braked = check.fallback(x[0], u_ego, seen)
+            brake_steps += braked
+        u = [u_ego]
         for i in range(1, n_cars):
             u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
                                         float(u_prev[i][0]), dt,
@@ -567,7 +562,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    track_limit_violations=violations, overtakes=overtakes,
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,
-                          "line_length": line.length, "recoveries": recoveries})
+                          "line_length": line.length, "recoveries": recoveries,
+                          "brake_steps": brake_steps})
 
 
 def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,
@@ -610,14 +606,14 @@ def overtake_scenarios(count: int, line: Raceline, seed: int = 0) -> list[Overta
 def run_overtake(line: Raceline, track: Track, car: VehicleParams,
                  scenario: OvertakeScenario, options: NMPCOptions | None = None,
                  overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
-                 clear: float = 10.0) -> dict[str, Any]:
+                 clear: float = 10.0, safety: SafetyOptions | None = None) -> dict[str, Any]:
     """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
     or ``max_time`` [s] is up; the manoeuvre's record."""
     log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
                                                scenario.offset)],
                laps=100, options=options or NMPCOptions(max_opponents=1),
                overtaking=overtaking, start_s=scenario.start_s, max_time=max_time,
-               stop=lambda s: s[0] - s[1] > clear)
+               stop=lambda s: s[0] - s[1] > clear, safety=safety)
     ahead = log.s[0] - log.s[1]
     done = bool(ahead[-1] > clear)
     summary = log.summary()
@@ -628,4 +624,5 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "solver_failures": summary["solver_failures"],
             "side_switches": summary["side_switches"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
-            "log": log}
+            "log": log} | ({} if safety is None
+                           else {"brake_steps": int(log.extra["brake_steps"])})

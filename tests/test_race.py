@@ -194,6 +194,52 @@ def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
     assert 0 <= summary["solver_recoveries"] <= summary["solver_failures"]
 
 
+def test_with_the_plan_check_every_applied_plan_was_verified_or_braked(setup):
+    from racing_lib.safety import PlanCheck, SafetyOptions
+
+    track, line = setup
+    calls = {"verified": 0, "refused": 0}
+    original = PlanCheck.verified
+
+    def counting(self, states, opponents, extra_steps):
+        ok = original(self, states, opponents, extra_steps)
+        calls["verified" if ok else "refused"] += 1
+        return ok
+
+    PlanCheck.verified = counting
+    try:
+        log = race(line, track, CAR, [OpponentSpec(gap=30.0, speed_fraction=0.75)], laps=1,
+                   options=NMPCOptions(max_opponents=1), max_time=6.0,
+                   safety=SafetyOptions())
+    finally:
+        PlanCheck.verified = original
+    summary = log.summary()
+    assert summary["collisions"] == 0 and summary["track_limit_violations"] == 0
+    assert calls["verified"] > 0  # the check ran on the plans
+    # A brake step is a step whose plan (and both of Algorithm 1's fresh candidates)
+    # failed the check: never more of them than refusals.
+    assert 0 <= log.extra["brake_steps"] <= calls["refused"]
+
+
+def test_algorithm_1_replaces_a_plan_that_fails_the_check_by_a_candidate_that_passes(setup):
+    track, line = setup
+    planner = OvertakingPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    state = start_state(line, 0.0)
+    opponent = Opponent(*line.position(18.0), float(np.arctan2(*line.tangent(18.0)[::-1])),
+                        0.7 * float(line.speed_at(18.0)), CAR.length, CAR.width)
+    seen = []
+
+    def refuse_the_first(states):
+        seen.append(states)
+        return len(seen) > 1  # the first plan fails; every candidate after it passes
+
+    decision = planner.step(state, 0.0, np.zeros(2), [opponent], verify=refuse_the_first)
+    assert decision.verified and set(decision.candidates) == set(SIDES)
+    assert decision.plan is min(decision.candidates.values(), key=lambda plan: plan.cost)
+    never = planner.step(state, 0.0, np.zeros(2), [opponent], verify=lambda states: False)
+    assert not never.verified
+
+
 def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones(setup):
     from racing_lib.overtaking import OvertakingOptions
 
