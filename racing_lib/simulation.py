@@ -411,6 +411,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     ceiling ``options.speed_margin``; a car started faster than its ceiling in a braking
     zone, where the raceline already brakes at the tyres' limit, can never get under it,
     and the plan drifts off the line to project where the ceiling is higher).
+    ``safety``: check every plan before it is applied (:mod:`racing_lib.safety`, off by
+    default); the check's time is in the solve times, and the steps on which the car
+    braked instead are ``log.extra["brake_steps"]``.
     """
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
@@ -422,8 +425,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     build_t0 = time.perf_counter()
     if planner is None:
         planner = OvertakingPlanner(line, track, car, options, overtaking)
-    # Opponents are predicted over the NMPC's horizon, or as far as Algorithm 1 looks for
-    # a side that closes, if that is further.
+    # Opponents are predicted over the NMPC's horizon (and past it for the plan check), or
+    # as far as Algorithm 1 looks for a side that closes, if that is further.
     check = None if safety is None else PlanCheck(car, dt, safety, line)
     extra = 0 if safety is None else SAFETY_PREDICTION_STEPS
     n_predict = max(N + extra, int(np.ceil(planner.overtaking.closing_time / dt)))
@@ -608,7 +611,8 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
                  overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
                  clear: float = 10.0, safety: SafetyOptions | None = None) -> dict[str, Any]:
     """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
-    or ``max_time`` [s] is up; the manoeuvre's record."""
+    or ``max_time`` [s] is up; the manoeuvre's record (with ``safety``, the plan check of
+    :func:`race`, also its ``brake_steps``)."""
     log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
                                                scenario.offset)],
                laps=100, options=options or NMPCOptions(max_opponents=1),
