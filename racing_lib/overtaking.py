@@ -348,28 +348,32 @@ class OvertakingPlanner:
             return decision
         in_view = [opponents[i] for i in seen]
         o = opponents[target]
-        offset = self.overtaking.side_factor * 0.5 * (o.width + self.car.width)
         args = {side: (state, s0, u_prev, in_view, alpha_cd,
-                       pursuit_trajectory(state, u_prev, o, side, offset, self.line,
-                                          self.car, self.options, s0))
-                for side in SIDES}
+                       self._pursuit(state, u_prev, o, side, s0)) for side in SIDES}
         results = self._solve_sides(SIDES, args)
         plans = {side: r[0] for side, r in results.items()}
         good = [side for side in SIDES if plans[side].success and verify(plans[side].states)]
         if not good:
             decision.verified = False
             return decision
+        ended = {side: passing_side(plans[side].states, o, self.options.dt) for side in good}
         best = min(good, key=lambda side: plans[side].cost)
         _, z, lam = results[best]
         self.main.adopt(z, lam)
-        direction = passing_side(plans[best].states, o, self.options.dt)
         target_id = target if ids is None else ids[target]
-        self.memory = {target_id: direction}
+        self.memory = {target_id: ended[best]}
         self._last_target = target_id
-        self._record(direction)
-        return Decision(plans[best], target, direction, plans, False,
-                        distinct=len({passing_side(plans[s].states, o, self.options.dt)
-                                      for s in good}) == 2)
+        self._record(ended[best])
+        return Decision(plans[best], target, ended[best], plans, False,
+                        distinct=len(set(ended.values())) == 2)
+
+    def _pursuit(self, state: np.ndarray, u_prev: np.ndarray, target: Opponent, side: str,
+                 s0: float) -> np.ndarray:
+        """Algorithm 1's initial trajectory towards one side of ``target``, |d| from the
+        two cars' widths (``OvertakingOptions.side_factor``)."""
+        offset = self.overtaking.side_factor * 0.5 * (target.width + self.car.width)
+        return pursuit_trajectory(state, u_prev, target, side, offset, self.line, self.car,
+                                  self.options, s0)
 
     def _decide(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
                 ids: list[int] | None = None, alpha_cd: Any = None) -> Decision:
@@ -405,7 +409,6 @@ class OvertakingPlanner:
         self._last_target = target_id
         o = opponents[target]
         at = near  # the target's index among the opponents in view
-        offset = ot.side_factor * 0.5 * (o.width + self.car.width)
         closed = closed_sides(o, self.track, self.car.width, ot.closing_time, opt.dt,
                               ot.closing_margin)
         open_sides = tuple(side for side in SIDES if side not in closed)
@@ -416,8 +419,7 @@ class OvertakingPlanner:
             return self._follow(state, s0, u_prev, in_view, alpha_cd, target)
 
         def guess(side: str) -> np.ndarray:
-            return pursuit_trajectory(state, u_prev, o, side, offset, self.line, self.car,
-                                      opt, s0)
+            return self._pursuit(state, u_prev, o, side, s0)
 
         if stored is not None:
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)

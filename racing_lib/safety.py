@@ -34,9 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib.costs import to_frame
 from racing_lib.nmpc import Opponent
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
+from racing_lib.vehicle import forces
 
 
 @dataclass(frozen=True)
@@ -100,9 +102,12 @@ def cautious(forecast: np.ndarray, dt: float) -> np.ndarray:
 
 
 def braking_deceleration(speed: Any, car: VehicleParams) -> Any:
-    """The car's deceleration at D = -1 without tyre scrub [m/s^2]: Eq. 1's drivetrain
-    force (C_m1 - C_m2 v), rolling resistance and drag (no tow), over the mass."""
-    return ((car.cm1 - car.cm2 * speed) + car.cr + car.drag_force(speed)) / car.m
+    """The car's deceleration at D = -1 without tyre scrub [m/s^2]: -F_Rx / m of Eq. 1
+    (:func:`racing_lib.vehicle.forces`: the drivetrain force, rolling resistance and drag,
+    no tow) driving straight at ``speed`` [m/s], a float or an array."""
+    speed = np.asarray(speed, dtype=float)
+    zero = np.zeros_like(speed)
+    return -forces(speed, zero, zero, zero, zero - 1.0, car)["F_Rx"] / car.m
 
 
 def line_deceleration(line: Raceline, bin_width: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +122,9 @@ def line_deceleration(line: Raceline, bin_width: float = 5.0) -> tuple[np.ndarra
             centres.append(lo + 0.5 * bin_width)
             peaks.append(max(float(decel[inside].max()), 0.0))
     return np.array(centres), np.array(peaks)
+
+
+DECELERATION_TOP_SPEED = 120.0  # m/s, the top of the check's deceleration table
 
 
 class PlanCheck:
@@ -134,20 +142,17 @@ class PlanCheck:
                  line: Raceline | None = None):
         self.car, self.dt = car, float(dt)
         self.options = options or SafetyOptions()
-        self._envelope = None if line is None else line_deceleration(line)
+        # The deceleration on a speed grid, computed once: the check brakes step by step.
+        self._speeds = np.arange(0.0, DECELERATION_TOP_SPEED + 1.0, 1.0)
+        decel = braking_deceleration(self._speeds, car)
+        if line is not None:
+            decel = np.maximum(decel, np.interp(self._speeds, *line_deceleration(line)))
+        self._deceleration = decel
         self.brake_steps = 0  # plans that were not verified
 
     def deceleration(self, speed: float) -> float:
         """How hard the car is taken to brake at ``speed`` [m/s^2]."""
-        brakes = float(braking_deceleration(speed, self.car))
-        if self._envelope is None:
-            return brakes
-        return max(brakes, float(np.interp(speed, *self._envelope)))
-
-    def _frame(self, ego: np.ndarray, other: np.ndarray) -> tuple[float, float]:
-        c, s = np.cos(other[2]), np.sin(other[2])
-        dx, dy = ego[0] - other[0], ego[1] - other[1]
-        return c * dx + s * dy, -s * dx + c * dy
+        return float(np.interp(speed, self._speeds, self._deceleration))
 
     def clear(self, ego: np.ndarray, other: np.ndarray, length: float, width: float) -> bool:
         """Whether the two cars' widened rectangles keep apart."""
@@ -167,7 +172,7 @@ class PlanCheck:
         is ``future`` (rows from the same instant on) by braking in a straight line, if
         that car is ahead in its lane; True if it is not."""
         o = self.options
-        dx, dy = self._frame(ego, future[0])
+        dx, dy = to_frame(ego[0], ego[1], *future[0, :3])
         if dx >= 0 or abs(dy) >= 0.5 * (width + self.car.width) + o.lane_width:
             return True
         gap = -dx - 0.5 * (length + self.car.length) - o.margin_length
@@ -204,7 +209,7 @@ class PlanCheck:
         every opponent is behind, where braking would not help. (input, braked)"""
         u = np.asarray(u, dtype=float).ravel()
         state = np.asarray(state, dtype=float).ravel()
-        if not any(self._frame(state, np.array([o.x, o.y, o.phi]))[0] < 0 for o in opponents):
+        if not any(to_frame(state[0], state[1], o.x, o.y, o.phi)[0] < 0 for o in opponents):
             return u, False
         self.brake_steps += 1
         return np.array([u[0], -1.0]), True
