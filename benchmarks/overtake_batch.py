@@ -1,0 +1,107 @@
+"""Chapter 6's batch of seeded passing scenarios, with the planner's settings as options.
+
+Runs :func:`racing_lib.simulation.overtake_scenarios` (seeded: start, gap, opponent speed
+and line) through :func:`racing_lib.simulation.run_overtake`, as chapter 6 does, and
+prints each scenario's record and the totals that issue 5 asks for: collisions and
+track-limit violations (both must be 0), passes, solver failures and solve times,
+measured on this machine. Use it to judge a change of the planner on several seeds
+before it becomes a default; the notebook runs only the defaults on seed 0.
+
+    python benchmarks/overtake_batch.py [--track road] [--method mintime] [--count 20]
+                                        [--seeds 0 1] [--horizon 25] [--max-lateral-speed 8]
+                                        [--speed-margin 0.97] [--vicinity 15]
+                                        [--closing-time 0] [--safety]
+                                        [--scenarios 2 5 9] [--workers 2] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+
+def run(track_name: str, method: str, count: int, seed: int, index: int,
+        nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool) -> dict[str, Any]:
+    """One scenario of the batch (``index`` of ``count`` on ``seed``): its record."""
+    import numpy as np
+
+    from racing_lib import params, raceline
+    from racing_lib.nmpc import NMPCOptions
+    from racing_lib.overtaking import OvertakingOptions
+    from racing_lib.safety import SafetyOptions
+    from racing_lib.simulation import overtake_scenarios, run_overtake
+    from racing_lib.track import load
+
+    car = params.av21()
+    track = load(track_name)
+    line = raceline.optimise(track, car, method)
+    scenario = overtake_scenarios(count, line, seed=seed)[index]
+    t0 = time.perf_counter()
+    record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
+                          OvertakingOptions(**overtaking),
+                          safety=SafetyOptions() if safety else None)
+    log = record.pop("log")
+    record.pop("scenario")
+    record.update(seed=seed, scenario=index, wall_s=round(time.perf_counter() - t0, 1),
+                  solve_ms_median=round(1e3 * float(np.median(log.solve_s)), 1),
+                  solve_ms_p95=round(1e3 * float(np.percentile(log.solve_s, 95)), 1),
+                  closest_m=round(record["closest_m"], 2))
+    return record
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--track", default="road", help="a built-in track or a CSV file")
+    parser.add_argument("--method", default="mintime", help="the raceline's method")
+    parser.add_argument("--count", type=int, default=20, help="scenarios per seed")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--scenarios", type=int, nargs="+",
+                        help="only these indices of each seed's batch")
+    parser.add_argument("--horizon", type=int, help="NMPC steps N (default 25: 1 s)")
+    parser.add_argument("--max-lateral-speed", type=float, help="bound on |v_y| [m/s]")
+    parser.add_argument("--speed-margin", type=float, help="speed ceiling [-]")
+    parser.add_argument("--vicinity", type=float, help="Algorithm 1's T_d [m]")
+    parser.add_argument("--closing-time", type=float, help="closed-side look-ahead [s]")
+    parser.add_argument("--safety", action="store_true", help="check every plan")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    nmpc = {key: value for key, value in (("horizon", args.horizon),
+                                          ("max_lateral_speed", args.max_lateral_speed),
+                                          ("speed_margin", args.speed_margin))
+            if value is not None}
+    overtaking = {key: value for key, value in (("vicinity", args.vicinity),
+                                                ("closing_time", args.closing_time))
+                  if value is not None}
+    indices = args.scenarios or range(args.count)
+    jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety)
+            for seed in args.seeds for i in indices]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, *zip(*jobs, strict=True)))
+    if args.json:
+        print(json.dumps(rows, indent=1, default=str))
+        return
+    print(f"settings: {nmpc or 'defaults'} {overtaking or ''}"
+          f"{' with the plan check' if args.safety else ''}")
+    print(f"{'seed':>4} {'sc':>3} {'passed':>6} {'coll':>4} {'limit':>5} {'fail':>4} "
+          f"{'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} {'wall [s]':>8}")
+    for r in rows:
+        print(f"{r['seed']:>4} {r['scenario']:>3} {r['passed']!s:>6} {r['collisions']:>4} "
+              f"{r['track_limit_violations']:>5} {r['solver_failures']:>4} "
+              f"{r['closest_m']:>11.2f} {r['solve_ms_median']:>11.1f} "
+              f"{r['solve_ms_p95']:>8.1f} {r['wall_s']:>8.1f}")
+    for seed in args.seeds:
+        mine = [r for r in rows if r["seed"] == seed]
+        print(f"seed {seed}: {sum(r['passed'] for r in mine)}/{len(mine)} passed, "
+              f"{sum(r['collisions'] for r in mine)} collisions "
+              f"({sum(r['collisions'] > 0 for r in mine)} scenarios), "
+              f"{sum(r['track_limit_violations'] for r in mine)} track-limit steps "
+              f"({sum(r['track_limit_violations'] > 0 for r in mine)} scenarios), "
+              f"{sum(r['solver_failures'] for r in mine)} failed solves")
+
+
+if __name__ == "__main__":
+    main()
