@@ -109,24 +109,31 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
     from racing_lib.nmpc import NMPCOptions
     from racing_lib.params import av21
     from racing_lib.raceline import optimise
+    from racing_lib.safety import SafetyOptions
     from racing_lib.simulation import race, seeded_opponents
 
     if args.laps < 1:
         raise CliError(f"--laps must be at least 1, got {args.laps}")
     if not 0 <= args.opponents <= 5:
         raise CliError(f"--opponents must be between 0 and 5, got {args.opponents}")
+    if not 2 <= args.horizon <= 100:
+        raise CliError(f"--horizon must be between 2 and 100 steps, got {args.horizon}")
     track = _load_track(args.track)
     car = av21()
     line = optimise(track, car, progress=True)
     weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
     options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3),
-                          codegen=args.codegen)
+                          codegen=args.codegen, horizon=args.horizon)
     log = race(line, track, car, seeded_opponents(args.opponents, args.seed), laps=args.laps,
-               options=options, progress=True)
+               options=options, progress=True,
+               safety=SafetyOptions() if args.safety else None)
     result = {"track": track.name, "laps": args.laps, "opponents": args.opponents,
               "seed": args.seed, "drafting_cost": not args.no_drafting_cost,
-              "codegen": args.codegen, **log.summary(),
+              "codegen": args.codegen, "horizon_s": round(args.horizon * options.dt, 3),
+              "safety": args.safety, **log.summary(),
               "planner_build_s": round(log.extra["planner_build_s"], 1)}
+    if args.safety:
+        result["brake_steps"] = int(log.extra["brake_steps"])
     if args.animate:
         from racing_lib.plotting import race_html
 
@@ -190,6 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--codegen", action="store_true",
                    help="compile the NMPC's derivatives to C with gcc first (minutes, once; "
                         "cached), then solve about twice as fast")
+    p.add_argument("--horizon", type=int, default=25, metavar="N",
+                   help="the NMPC's steps of 0.04 s (default 25: the paper's one second)")
+    p.add_argument("--safety", action="store_true",
+                   help="check every plan before it is applied and brake when none passes "
+                        "(racing_lib.safety; ours, off by default); adds brake_steps")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=None,

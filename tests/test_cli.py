@@ -96,9 +96,19 @@ def test_race_json_and_animation(capsys, tmp_path, monkeypatch):
                 "solve_ms_p95", "realtime_factor"):
         assert key in result
     assert len(result["final_positions"]) == 2 and len(result["lap_times_s"][0]) == 1
+    assert result["horizon_s"] == 1.0 and result["safety"] is False
+    assert "brake_steps" not in result
     html = page.read_text()
     assert "<svg" in html and "<script>" in html and "http" not in html.replace(
         "http://www.w3.org/2000/svg", "")  # self-contained: nothing from the network
+
+
+def test_race_refuses_a_horizon_out_of_range_before_any_work(capsys):
+    status, out, err = run(capsys, "race", "--track", "ims", "--laps", "1", "--opponents",
+                           "1", "--horizon", "1", "--json")
+    assert status == 2 and out == ""
+    assert err.strip() == ("racing-lib race: error: --horizon must be between 2 and 100 "
+                           "steps, got 1")
 
 
 def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, monkeypatch):
