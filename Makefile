@@ -76,8 +76,8 @@ help:
 $(VENV)/pyvenv.cfg:
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml $(VENV)/pyvenv.cfg
-	$(BIN)/python -m pip install --disable-pip-version-check -q -e '.[$(EXTRAS)]'
+$(STAMP): pyproject.toml constraints.txt $(VENV)/pyvenv.cfg
+	$(BIN)/python -m pip install --disable-pip-version-check -q -c constraints.txt -e '.[$(EXTRAS)]'
 	@mkdir -p $(dir $@) && touch $@
 
 venv: $(STAMP)
