@@ -129,7 +129,7 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
                safety=SafetyOptions() if args.safety else None)
     result = {"track": track.name, "laps": args.laps, "opponents": args.opponents,
               "seed": args.seed, "drafting_cost": not args.no_drafting_cost,
-              "codegen": args.codegen, "horizon_s": round(args.horizon * options.dt, 3),
+              "codegen": args.codegen, "horizon_s": round(options.horizon * options.dt, 3),
               "safety": args.safety, **log.summary(),
               "planner_build_s": round(log.extra["planner_build_s"], 1)}
     if args.safety:
