@@ -254,13 +254,23 @@ def predict_along(line: Raceline, s: float, offset: float, speed: float, horizon
         ss = s + speed * dt * np.arange(horizon + 1)
         speeds = np.full(horizon + 1, float(speed))
     else:
-        fraction = speed / max(float(line.speed_at(s)), 1e-6)
+        # line.speed_at on plain floats (the same interpolation, without its array
+        # overhead: this loop runs for every opponent at every control step).
+        grid, table = line._speed_table
+        length = line.length
+
+        def v_line(at: float) -> float:
+            return float(np.interp(at % length, grid, table))
+
+        fraction = speed / max(v_line(s), 1e-6)
         ss, speeds = np.empty(horizon + 1), np.empty(horizon + 1)
-        ss[0], speeds[0] = s, speed
+        s_k, v_k = float(s), float(speed)
+        ss[0], speeds[0] = s_k, v_k
         for k in range(horizon):  # midpoint steps of ds/dt = fraction * v_line(s)
-            mid = ss[k] + 0.5 * dt * speeds[k]
-            ss[k + 1] = ss[k] + dt * fraction * float(line.speed_at(mid))
-            speeds[k + 1] = fraction * float(line.speed_at(ss[k + 1]))
+            mid = s_k + 0.5 * dt * v_k
+            s_k = s_k + dt * fraction * v_line(mid)
+            v_k = fraction * v_line(s_k)
+            ss[k + 1], speeds[k + 1] = s_k, v_k
     pos = line.position(ss)
     t = line.tangent(ss)
     xy = pos + offset * np.column_stack([-t[:, 1], t[:, 0]])
@@ -502,6 +512,7 @@ class Planner:
             # With codegen the solver (and its compile) waits for build_all or first use.
             self._problems[0] = self._build(0, make_solver=not opt.codegen)
         self._z_prev: np.ndarray | None = None
+        self._shift_cache: tuple[np.ndarray, bytes, np.ndarray] | None = None
         self._lam_prev: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -680,7 +691,8 @@ class Planner:
         ss = np.mod(s, line.length)
         c0, c1, c2 = line._spline(ss), line._spline(ss, 1), line._spline(ss, 2)
         heading = np.arctan2(c1[:, 1], c1[:, 0])
-        kappa = line.curvature_at(ss)
+        # line.curvature_at(ss), from the derivatives already at hand
+        kappa = (c1[:, 0] * c2[:, 1] - c1[:, 1] * c2[:, 0]) / np.hypot(c1[:, 0], c1[:, 1]) ** 3
         h = 1.0
         dkappa = (line.curvature_at(ss + h) - line.curvature_at(ss - h)) / (2 * h)
         v = line.speed_at(ss)
@@ -811,7 +823,7 @@ class Planner:
         if self._z_prev is None:
             return None
         return self.states_of(self._shifted(self._z_prev,
-                                            np.asarray(state, dtype=float).ravel()))
+                                            np.asarray(state, dtype=float).ravel())).copy()
 
     def states_of(self, z: np.ndarray) -> np.ndarray:
         """The (N + 1, 6) states of a vector in the NLP's ``z`` layout."""
@@ -868,7 +880,21 @@ class Planner:
                     solve_s=elapsed, iterations=iterations, cost=cost)
 
     def _shifted(self, z: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """The last plan moved one step on: the warm start and the fallback."""
+        """The last plan moved one step on: the warm start and the fallback.
+
+        Kept for the last (plan, state) pair: a race step asks for it up to three times
+        (the drafting forecast, Algorithm 1's vicinity check and the warm start). The
+        result is shared, so callers copy before they write.
+        """
+        key = np.asarray(state, dtype=float).tobytes()
+        cached = self._shift_cache
+        if cached is not None and cached[0] is z and cached[1] == key:
+            return cached[2]
+        shifted = self._shift(z, state)
+        self._shift_cache = (z, key, shifted)
+        return shifted
+
+    def _shift(self, z: np.ndarray, state: np.ndarray) -> np.ndarray:
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES).copy()
         U = z[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS).copy()

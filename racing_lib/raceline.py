@@ -159,6 +159,8 @@ class Raceline:
         v_mid = 0.5 * (self.speed + np.roll(self.speed, -1))
         self.t = np.r_[0.0, np.cumsum(ds / v_mid)[:-1]]
         self.lap_time = float(np.sum(ds / v_mid))
+        # speed_at's periodic table, built once: it is read every control step per car.
+        self._speed_table = (np.r_[self.s, self.length], np.r_[self.speed, self.speed[0]])
         if self.yaw_rate is None:
             self.yaw_rate = self.speed * self.curvature
         self._casadi: dict[str, ca.Function] | None = None
@@ -193,8 +195,7 @@ class Raceline:
 
     def speed_at(self, s: Any) -> Any:
         """Speed of the line at s [m/s], periodic linear interpolation."""
-        return np.interp(self.wrap(s), np.r_[self.s, self.length], np.r_[self.speed,
-                                                                      self.speed[0]])
+        return np.interp(self.wrap(s), *self._speed_table)
 
     def curvature_at(self, s: Any) -> Any:
         """Curvature at s [1/m] from the spline."""

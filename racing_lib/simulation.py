@@ -102,10 +102,14 @@ def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: floa
 STARTS = ("raceline", "offset", "slow", "angle")
 
 
-def _over_the_edge(track: Track, state: np.ndarray, half_width: float) -> bool:
-    """A track-limit violation: the car's centre closer than half its width to an edge."""
-    left, right = track.room(state[0], state[1], keep=half_width)
-    return bool(min(left, right) < -1e-6)
+def _over_the_edge(track: Track, state: np.ndarray, half_width: float,
+                   s_guess: float | None = None) -> tuple[bool, float]:
+    """A track-limit violation: the car's centre closer than half its width to an edge;
+    and the car's arc length on the centreline, the ``s_guess`` of its next step."""
+    s, n = track.project(state[0], state[1], iterations=6 if s_guess is None else 4,
+                         s_guess=s_guess)
+    left, right = track.room_at(s, n, keep=half_width)
+    return bool(min(left, right) < -1e-6), s
 
 
 def _count_laps(lap_times: list[float], lap_t0: float, s_log: list[float], t_now: float,
@@ -207,6 +211,7 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
                disable=not progress, leave=False)
     bar_at = 0
     recoveries = 0  # steps of this run on which the raceline driver steered
+    edge_guess = None  # the car's next centreline arc length, for the track-limit check
     for k in range(steps):
         plan = planner.solve(x, float(np.mod(s_unwrapped, line.length)), u_prev)
         u = plan.u if plan.success or k > 0 else u_prev
@@ -215,7 +220,9 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         s_next = float(line.project(x_next[0], x_next[1], iterations=4,
                                     s_guess=s_unwrapped + x[3] * dt))
         s_unwrapped = s_next
-        violations += _over_the_edge(track, x_next, half)
+        over, edge_s = _over_the_edge(track, x_next, half, edge_guess)
+        violations += over
+        edge_guess = edge_s + x_next[3] * dt  # where the next step's projection starts
         states.append(x_next)
         inputs.append(u)
         s_log.append(s_unwrapped)
@@ -435,6 +442,12 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
     cars = [car] + [spec.car or car for spec in opponents]
     plants = [model(c).step_function(dt, plant_substeps) for c in cars]
+    # Cars with the same parameters share one plant, evaluated for all of them in one call
+    # (CasADi's map: the same arithmetic per column, a third of the calls' overhead).
+    groups: dict[int, list[int]] = {}
+    for i, plant in enumerate(plants):
+        groups.setdefault(id(plant), []).append(i)
+    batched = [(plants[idx[0]].map(len(idx)), idx) for idx in groups.values()]
     drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
                         for i, spec in enumerate(opponents)]
     x = [start_state(line, start_s, speed=ego_fraction * float(line.speed_at(start_s)))]
@@ -459,6 +472,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     u_prev = [np.zeros(2) for _ in cars]
     overlapping: set[tuple[int, int]] = set()
     collisions = violations = overtakes = passed_by = 0
+    edge_guess = None  # the ego car's next centreline arc length (track-limit check)
     half = 0.5 * car.width
     ahead = [s_now[0] > s_now[i] for i in range(n_cars)]
     reach = [np.hypot(c.length, c.width) for c in cars]  # the rectangles' diagonals
@@ -510,12 +524,14 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         if drafting and n_cars > 1:
             others = np.stack([np.delete(now, i, axis=0) for i in range(n_cars)])
             a_cd = tow_factors(now, others, [c.length for c in cars], drafting_params)
-        x_next = []
+        moved = np.empty_like(now)
+        for plant, idx in batched:
+            moved[idx] = np.asarray(plant(now[idx].T, np.array([u[i] for i in idx]).T,
+                                          a_cd[idx][None, :])).T
+        x_next = list(moved)
         for i in range(n_cars):
             tows[i].append(float(a_cd[i]))
-            x_next.append(np.asarray(plants[i](x[i], u[i], a_cd[i])).ravel())
             inputs[i].append(u[i])
-        moved = np.array(x_next)
         s_now = np.asarray(line.project(moved[:, 0], moved[:, 1], iterations=4,
                                         s_guess=np.array(s_now) + now[:, 3] * dt)).tolist()
         for i in range(n_cars):
@@ -523,7 +539,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             s_log[i].append(s_now[i])
         x, u_prev = x_next, u
         # Bookkeeping: track limits (ego), collisions, order changes, laps.
-        violations += _over_the_edge(track, x[0], half)
+        over, edge_s = _over_the_edge(track, x[0], half, edge_guess)
+        violations += over
+        edge_guess = edge_s + x[0][3] * dt
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):

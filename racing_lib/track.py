@@ -305,17 +305,22 @@ class Track:
             return TrackPoint(*(float(f[0]) for f in fields))
         return TrackPoint(*(f.reshape(shape) for f in fields))
 
-    def project(self, x: ArrayLike, y: ArrayLike, iterations: int = 6) -> tuple[Any, Any]:
+    def project(self, x: ArrayLike, y: ArrayLike, iterations: int = 6,
+                s_guess: ArrayLike | None = None) -> tuple[Any, Any]:
         """Closest point on the centreline: its arc length and the signed lateral offset.
 
-        Starts at the nearest sample and refines with Newton iterations on the spline,
-        ``d/ds |p(s) - q|^2 = 0``; each step is limited to one sample spacing. Where two
-        parts of the track are almost equally near (a point midway between the legs of a
-        hairpin), the nearest sample decides which one is taken.
+        Starts at the nearest sample (or at ``s_guess``) and refines with Newton
+        iterations on the spline, ``d/ds |p(s) - q|^2 = 0``; each step is limited to one
+        sample spacing. Where two parts of the track are almost equally near (a point
+        midway between the legs of a hairpin), the nearest sample decides which one is
+        taken.
 
         Args:
             x, y: the points [m], floats or arrays (broadcast together).
             iterations: Newton iterations (6 reach machine precision in practice).
+            s_guess: start arc lengths [m] instead of the nearest samples, e.g. a moving
+                car's last projection moved on (then 3 or 4 iterations reach
+                machine precision).
 
         Returns:
             ``(s, n)``: arc length of the closest centreline point in ``[0, length)`` [m]
@@ -325,8 +330,11 @@ class Track:
         xb, yb = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         shape = xb.shape
         q = np.column_stack([xb.reshape(-1), yb.reshape(-1)])
-        _, nearest = self._tree.query(q)
-        s = self._s[nearest]
+        if s_guess is None:
+            _, nearest = self._tree.query(q)
+            s = self._s[nearest]
+        else:
+            s = self.wrap(np.broadcast_to(np.asarray(s_guess, dtype=float), shape).reshape(-1))
         ds = self.spacing
         for _ in range(iterations):
             r = self._spline(s) - q
@@ -350,7 +358,11 @@ class Track:
     def room(self, x: ArrayLike, y: ArrayLike, keep: float = 0.0) -> tuple[Any, Any]:
         """Room from points to the left and right edges, less ``keep`` [m] (e.g. half a car
         width): negative beyond an edge. Floats or arrays, as ``x`` and ``y``."""
-        s, n = self.project(x, y)
+        return self.room_at(*self.project(x, y), keep=keep)
+
+    def room_at(self, s: ArrayLike, n: ArrayLike, keep: float = 0.0) -> tuple[Any, Any]:
+        """:meth:`room` of the point at arc length ``s`` and lateral offset ``n`` [m]
+        (as :meth:`project` returns them)."""
         pt = self.interpolate(s)
         return pt.w_left - n - keep, pt.w_right + n - keep
 

@@ -31,6 +31,29 @@ def test_a_solve_from_the_raceline_converges_and_stays_on_it(setup):
     assert np.all(np.abs(plan.inputs[:, 0]) <= CAR.delta_max + 1e-9)
 
 
+def test_the_shifted_plan_is_computed_once_per_state_and_handed_out_as_a_copy(setup):
+    """planned_states (asked for by the drafting forecast and Algorithm 1 each step) and
+    the next warm start share one shift of the last plan; writing into what
+    planned_states returned changes neither, and a new state gets a new shift."""
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    x0 = start_state(line, speed=30.0)
+    plan = planner.solve(x0, 0.0)
+    x1 = plan.states[1] + np.array([0.05, -0.05, 0.0, 0.1, 0.0, 0.0])
+    first = planner.planned_states(x1)
+    expected = first.copy()
+    first[:] = np.nan  # a careless caller
+    again = planner.planned_states(x1)
+    np.testing.assert_array_equal(again, expected)
+    np.testing.assert_array_equal(again[0], x1)
+    fresh = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    fresh.adopt(*planner.warm_start())
+    np.testing.assert_array_equal(fresh.planned_states(x1), expected)  # no stale cache
+    other = planner.planned_states(plan.states[1])
+    np.testing.assert_array_equal(other[0], plan.states[1])
+    assert not np.array_equal(other, expected)
+
+
 def test_an_opponent_ahead_pushes_the_plan_aside(setup):
     track, line = setup
     planner = Planner(line, track, CAR, NMPCOptions(max_opponents=1))

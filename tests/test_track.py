@@ -241,6 +241,28 @@ def test_interpolate_is_periodic(circle: Track) -> None:
     assert arr.x.shape == (2, 2)
 
 
+def test_project_from_a_moved_on_guess_agrees_with_the_nearest_sample_start() -> None:
+    """A car's last projection advanced by one control step of travel (4 m, near a
+    sample spacing) is a start from which 4 Newton iterations reach the same point as
+    the nearest-sample start with 6, across the start line too; room_at of it is room."""
+    road = load("road")
+    rng = np.random.default_rng(3)
+    s_true = np.r_[rng.uniform(0, road.length, 200), road.length - 1.0, 0.5]
+    n_true = rng.uniform(-6, 6, s_true.size)
+    p = road.interpolate(s_true)
+    qx, qy = p.x - n_true * np.sin(p.heading), p.y + n_true * np.cos(p.heading)
+    s_ref, n_ref = road.project(qx, qy)
+    guess = s_true - 4.0 + rng.uniform(-0.5, 0.5, s_true.size)  # last step's s, moved on
+    s, n = road.project(qx, qy, iterations=4, s_guess=guess)
+    ds = (s - s_ref + road.length / 2) % road.length - road.length / 2
+    np.testing.assert_allclose(ds, 0.0, atol=1e-8)
+    np.testing.assert_allclose(n, n_ref, atol=1e-8)
+    left, right = road.room(qx, qy, keep=1.0)
+    left_at, right_at = road.room_at(s, n, keep=1.0)
+    np.testing.assert_allclose(left_at, left, atol=1e-8)
+    np.testing.assert_allclose(right_at, right, atol=1e-8)
+
+
 def test_project_matches_brute_force_on_road() -> None:
     """project() gives the true closest centreline point: distance equal to a dense search."""
     road = load("road")
