@@ -10,7 +10,8 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
     python benchmarks/overtake_batch.py [--track road] [--method mintime] [--count 20]
                                         [--seeds 0 1] [--horizon 25] [--max-lateral-speed 8]
                                         [--speed-margin 0.97] [--vicinity 15]
-                                        [--closing-time 0] [--safety]
+                                        [--closing-time 0] [--commit-time 1]
+                                        [--safety]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
 """
 
@@ -65,6 +66,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--speed-margin", type=float, help="speed ceiling [-]")
     parser.add_argument("--vicinity", type=float, help="Algorithm 1's T_d [m]")
     parser.add_argument("--closing-time", type=float, help="closed-side look-ahead [s]")
+    parser.add_argument("--commit-time", type=float,
+                        help="side lock when clear beside and this close in time [s]")
     parser.add_argument("--safety", action="store_true", help="check every plan")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
@@ -74,7 +77,8 @@ def main(argv: list[str] | None = None) -> None:
                                           ("speed_margin", args.speed_margin))
             if value is not None}
     overtaking = {key: value for key, value in (("vicinity", args.vicinity),
-                                                ("closing_time", args.closing_time))
+                                                ("closing_time", args.closing_time),
+                                                ("commit_time", args.commit_time))
                   if value is not None}
     indices = args.scenarios or range(args.count)
     jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety)

@@ -84,6 +84,15 @@ class OvertakingOptions:
             choice of side behind the target, and with that fixed scenario 19 passes
             without the check.)
         closing_margin: room beyond the ego car's width that a side must keep [m].
+        commit_time: a car already clear beside the target that would reach its tail
+            within this time [s] at its closing speed keeps that side
+            (:func:`committed_side`; ours); 0, the default, turns the rule off.
+            Measured on chapter 6's road batch, seed 0 (``benchmarks/overtake_batch.py
+            --commit-time 1``): it removes the late crossing behind the target of
+            scenario 2 but not the collisions of scenarios 5 and 9 (tailgating in the
+            target's lane); with ``closing_time`` 1 s as well those three are clean, and
+            scenario 19 (the hairpin at 2930 m) collides instead, with 22 track-limit
+            steps. Not a default for that reason.
     """
 
     vicinity: float = 15.0
@@ -93,14 +102,15 @@ class OvertakingOptions:
     parallel: bool = False
     closing_time: float = 0.0
     closing_margin: float = 1.0
+    commit_time: float = 0.0
 
     def __post_init__(self) -> None:
         if self.vicinity <= 0 or self.sensor_range <= 0 or self.side_factor <= 0:
             raise ValueError("OvertakingOptions: vicinity, sensor_range and side_factor "
                              "must be positive")
-        if self.closing_time < 0 or self.closing_margin < 0:
-            raise ValueError("OvertakingOptions: closing_time and closing_margin must be "
-                             ">= 0")
+        if self.closing_time < 0 or self.closing_margin < 0 or self.commit_time < 0:
+            raise ValueError("OvertakingOptions: closing_time, closing_margin and "
+                             "commit_time must be >= 0")
 
 
 
@@ -191,6 +201,35 @@ def closed_sides(target: Opponent, track: Track, ego_width: float, horizon_s: fl
     need = ego_width + margin
     return {side for side, room in (("left", left), ("right", right))
             if float(np.min(room)) < need}
+
+
+def committed_side(state: np.ndarray, target: Opponent, ego_length: float,
+                   ego_width: float, commit_time: float) -> str | None:
+    """The side of ``target`` the ego car can no longer leave (ours, not the paper's), or
+    None.
+
+    A car that is already clear of the target sideways, and that would reach the
+    target's tail within ``commit_time`` [s] at its closing speed, cannot cross over to
+    the other side: that path runs through the target's rear. (Chapter 6's collisions on
+    the road course came from such late crossings in braking zones.) A car behind the
+    target in its lane, or far enough back, is free to choose.
+    """
+    if commit_time <= 0:
+        return None
+    c, s = np.cos(target.phi), np.sin(target.phi)
+    dx = c * (state[0] - target.x) + s * (state[1] - target.y)
+    dy = -s * (state[0] - target.x) + c * (state[1] - target.y)
+    if abs(dy) < 0.5 * (target.width + ego_width):
+        return None  # in the target's lane: no side taken yet
+    # the ego car's velocity along the target's heading, less the target's speed
+    heading = state[2]
+    v_along = (c * (state[3] * np.cos(heading) - state[4] * np.sin(heading))
+               + s * (state[3] * np.sin(heading) + state[4] * np.cos(heading)))
+    closing = max(v_along - target.speed, 0.0)
+    tail_gap = -dx - 0.5 * (target.length + ego_length)  # < 0: overlapping lengthwise
+    if tail_gap > closing * commit_time:
+        return None
+    return "left" if dy >= 0.0 else "right"
 
 
 def pursuit_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent, side: str,
@@ -411,6 +450,11 @@ class OvertakingPlanner:
         at = near  # the target's index among the opponents in view
         closed = closed_sides(o, self.track, self.car.width, ot.closing_time, opt.dt,
                               ot.closing_margin)
+        locked = committed_side(state, o, self.car.length, self.car.width, ot.commit_time)
+        if locked is not None:
+            # Its own side stays open even when it narrows: the edge rows of the NMPC
+            # keep the car on the road, braking beside the target if need be.
+            closed = {side for side in SIDES if side != locked}
         open_sides = tuple(side for side in SIDES if side not in closed)
         if stored in closed:
             stored = None

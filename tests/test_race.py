@@ -6,7 +6,7 @@ import pytest
 
 from racing_lib.drafting import drag_factor
 from racing_lib.nmpc import NMPCOptions, Opponent, predict_along
-from racing_lib.overtaking import SIDES, OvertakingPlanner, pursuit_trajectory
+from racing_lib.overtaking import SIDES, OvertakingOptions, OvertakingPlanner, pursuit_trajectory
 from racing_lib.params import DraftingParams, av21
 from racing_lib.simulation import (
     OpponentSpec,
@@ -152,6 +152,34 @@ def test_a_side_closes_when_the_target_runs_near_that_edge(setup):
                              prediction=predict_along(line, s0, offset, 20.0, 50, 0.04))
         assert closed_sides(car_ahead, track, CAR.width, 2.0, 0.04, 1.0) >= shut
         assert not closed_sides(car_ahead, track, CAR.width, 0.0, 0.04, 1.0)
+
+
+def test_a_car_clear_beside_the_target_and_about_to_reach_it_keeps_its_side():
+    from racing_lib.overtaking import committed_side
+
+    target = Opponent(0.0, 0.0, 0.0, 20.0)  # heading +x at 20 m/s, 4.9 m long
+
+    def ego(x: float, y: float, speed: float) -> np.ndarray:
+        return np.array([x, y, 0.0, speed, 0.0, 0.0])
+
+    half_lengths = CAR.length  # both cars are av21: tail gap = -x - length
+    # 2.5 m to the left, 5 m from the target's tail, closing at 10 m/s: 0.5 s away.
+    assert committed_side(ego(-half_lengths - 5.0, 2.5, 30.0), target, CAR.length,
+                          CAR.width, 1.0) == "left"
+    assert committed_side(ego(-half_lengths - 5.0, -2.5, 30.0), target, CAR.length,
+                          CAR.width, 1.0) == "right"
+    # Alongside (overlapping lengthwise) it is committed whatever the speeds.
+    assert committed_side(ego(-1.0, 2.5, 15.0), target, CAR.length, CAR.width,
+                          1.0) == "left"
+    # Free: in the target's lane, far enough back in time, or the rule off.
+    assert committed_side(ego(-half_lengths - 5.0, 0.5, 30.0), target, CAR.length,
+                          CAR.width, 1.0) is None
+    assert committed_side(ego(-half_lengths - 15.0, 2.5, 30.0), target, CAR.length,
+                          CAR.width, 1.0) is None
+    assert committed_side(ego(-half_lengths - 5.0, 2.5, 30.0), target, CAR.length,
+                          CAR.width, 0.0) is None
+    with pytest.raises(ValueError, match="commit_time"):
+        OvertakingOptions(commit_time=-1.0)
 
 
 def test_the_ego_car_starts_at_its_speed_ceiling_unless_told(setup):
