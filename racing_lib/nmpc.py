@@ -254,22 +254,15 @@ def predict_along(line: Raceline, s: float, offset: float, speed: float, horizon
         ss = s + speed * dt * np.arange(horizon + 1)
         speeds = np.full(horizon + 1, float(speed))
     else:
-        # line.speed_at on plain floats (the same interpolation, without its array
-        # overhead: this loop runs for every opponent at every control step).
-        grid, table = line._speed_table
-        length = line.length
-
-        def v_line(at: float) -> float:
-            return float(np.interp(at % length, grid, table))
-
-        fraction = speed / max(v_line(s), 1e-6)
+        fraction = speed / max(float(line.speed_at(s)), 1e-6)
         ss, speeds = np.empty(horizon + 1), np.empty(horizon + 1)
+        # Plain floats in the loop: it runs for every opponent at every control step.
         s_k, v_k = float(s), float(speed)
         ss[0], speeds[0] = s_k, v_k
         for k in range(horizon):  # midpoint steps of ds/dt = fraction * v_line(s)
             mid = s_k + 0.5 * dt * v_k
-            s_k = s_k + dt * fraction * v_line(mid)
-            v_k = fraction * v_line(s_k)
+            s_k = s_k + dt * fraction * float(line.speed_at(mid))
+            v_k = fraction * float(line.speed_at(s_k))
             ss[k + 1], speeds[k + 1] = s_k, v_k
     pos = line.position(ss)
     t = line.tangent(ss)

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib.costs import to_frame
 from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
@@ -216,15 +217,12 @@ def committed_side(state: np.ndarray, target: Opponent, ego_length: float,
     """
     if commit_time <= 0:
         return None
-    c, s = np.cos(target.phi), np.sin(target.phi)
-    dx = c * (state[0] - target.x) + s * (state[1] - target.y)
-    dy = -s * (state[0] - target.x) + c * (state[1] - target.y)
+    dx, dy = to_frame(state[0], state[1], target.x, target.y, target.phi)
     if abs(dy) < 0.5 * (target.width + ego_width):
         return None  # in the target's lane: no side taken yet
-    # the ego car's velocity along the target's heading, less the target's speed
-    heading = state[2]
-    v_along = (c * (state[3] * np.cos(heading) - state[4] * np.sin(heading))
-               + s * (state[3] * np.sin(heading) + state[4] * np.cos(heading)))
+    # the ego car's body velocity (v_x, v_y) along the target's heading, less its speed
+    relative_heading = state[2] - target.phi
+    v_along = state[3] * np.cos(relative_heading) - state[4] * np.sin(relative_heading)
     closing = max(v_along - target.speed, 0.0)
     tail_gap = -dx - 0.5 * (target.length + ego_length)  # < 0: overlapping lengthwise
     if tail_gap > closing * commit_time:

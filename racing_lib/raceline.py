@@ -195,6 +195,8 @@ class Raceline:
 
     def speed_at(self, s: Any) -> Any:
         """Speed of the line at s [m/s], periodic linear interpolation."""
+        if isinstance(s, float):  # a float's % is np.mod's, without the array round trip
+            return np.interp(s % self.length, *self._speed_table)
         return np.interp(self.wrap(s), *self._speed_table)
 
     def curvature_at(self, s: Any) -> Any:

@@ -102,14 +102,15 @@ def start_state(line: Raceline, s: float = 0.0, offset: float = 0.0, speed: floa
 STARTS = ("raceline", "offset", "slow", "angle")
 
 
-def _over_the_edge(track: Track, state: np.ndarray, half_width: float,
+def _over_the_edge(track: Track, state: np.ndarray, half_width: float, dt: float,
                    s_guess: float | None = None) -> tuple[bool, float]:
     """A track-limit violation: the car's centre closer than half its width to an edge;
-    and the car's arc length on the centreline, the ``s_guess`` of its next step."""
+    and where the car's centreline projection starts on its next step, ``dt`` [s] on
+    (the ``s_guess`` of that call: its arc length now, moved on by its speed)."""
     s, n = track.project(state[0], state[1], iterations=6 if s_guess is None else 4,
                          s_guess=s_guess)
     left, right = track.room_at(s, n, keep=half_width)
-    return bool(min(left, right) < -1e-6), s
+    return bool(min(left, right) < -1e-6), s + state[3] * dt
 
 
 def _count_laps(lap_times: list[float], lap_t0: float, s_log: list[float], t_now: float,
@@ -220,9 +221,8 @@ def drive_laps(line: Raceline, track: Track, car: VehicleParams, laps: int = 1,
         s_next = float(line.project(x_next[0], x_next[1], iterations=4,
                                     s_guess=s_unwrapped + x[3] * dt))
         s_unwrapped = s_next
-        over, edge_s = _over_the_edge(track, x_next, half, edge_guess)
+        over, edge_guess = _over_the_edge(track, x_next, half, dt, edge_guess)
         violations += over
-        edge_guess = edge_s + x_next[3] * dt  # where the next step's projection starts
         states.append(x_next)
         inputs.append(u)
         s_log.append(s_unwrapped)
@@ -539,9 +539,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
             s_log[i].append(s_now[i])
         x, u_prev = x_next, u
         # Bookkeeping: track limits (ego), collisions, order changes, laps.
-        over, edge_s = _over_the_edge(track, x[0], half, edge_guess)
+        over, edge_guess = _over_the_edge(track, x[0], half, dt, edge_guess)
         violations += over
-        edge_guess = edge_s + x[0][3] * dt
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
