@@ -9,8 +9,8 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
 
     python benchmarks/overtake_batch.py [--track road] [--method mintime] [--count 20]
                                         [--seeds 0 1] [--horizon 25] [--max-lateral-speed 8]
-                                        [--speed-margin 0.97] [--vicinity 15]
-                                        [--closing-time 0] [--commit-time 1]
+                                        [--speed-margin 0.97] [--rate-weight 2] [--vicinity 15]
+                                        [--closing-time 0] [--commit-time 1] [--slide-weight 1]
                                         [--safety]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
 """
@@ -25,7 +25,8 @@ from typing import Any
 
 
 def run(track_name: str, method: str, count: int, seed: int, index: int,
-        nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool) -> dict[str, Any]:
+        nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool,
+        slide_weight: float = 0.0) -> dict[str, Any]:
     """One scenario of the batch (``index`` of ``count`` on ``seed``): its record."""
     import numpy as np
 
@@ -38,7 +39,8 @@ def run(track_name: str, method: str, count: int, seed: int, index: int,
 
     car = params.av21()
     track = load(track_name)
-    line = raceline.optimise(track, car, method)
+    line = raceline.optimise(track, car, method,
+                             options=raceline.RacelineOptions(slide_weight=slide_weight))
     scenario = overtake_scenarios(count, line, seed=seed)[index]
     t0 = time.perf_counter()
     record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
@@ -64,31 +66,37 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--horizon", type=int, help="NMPC steps N (default 25: 1 s)")
     parser.add_argument("--max-lateral-speed", type=float, help="bound on |v_y| [m/s]")
     parser.add_argument("--speed-margin", type=float, help="speed ceiling [-]")
+    parser.add_argument("--rate-weight", type=float,
+                        help="NMPC weight of the steering rate and throttle steps")
     parser.add_argument("--vicinity", type=float, help="Algorithm 1's T_d [m]")
     parser.add_argument("--closing-time", type=float, help="closed-side look-ahead [s]")
     parser.add_argument("--commit-time", type=float,
                         help="side lock when clear beside and this close in time [s]")
+    parser.add_argument("--slide-weight", type=float, default=0.0,
+                        help="the raceline's RacelineOptions.slide_weight")
     parser.add_argument("--safety", action="store_true", help="check every plan")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     nmpc = {key: value for key, value in (("horizon", args.horizon),
                                           ("max_lateral_speed", args.max_lateral_speed),
-                                          ("speed_margin", args.speed_margin))
+                                          ("speed_margin", args.speed_margin),
+                                          ("rate_weight", args.rate_weight))
             if value is not None}
     overtaking = {key: value for key, value in (("vicinity", args.vicinity),
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
                   if value is not None}
     indices = args.scenarios or range(args.count)
-    jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety)
-            for seed in args.seeds for i in indices]
+    jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety,
+             args.slide_weight) for seed in args.seeds for i in indices]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, *zip(*jobs, strict=True)))
     if args.json:
         print(json.dumps(rows, indent=1, default=str))
         return
     print(f"settings: {nmpc or 'defaults'} {overtaking or ''}"
+          f"{f' slide_weight {args.slide_weight}' if args.slide_weight else ''}"
           f"{' with the plan check' if args.safety else ''}")
     print(f"{'seed':>4} {'sc':>3} {'passed':>6} {'coll':>4} {'limit':>5} {'fail':>4} "
           f"{'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} {'wall [s]':>8}")

@@ -55,12 +55,24 @@ def cmd_track(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _raceline_options(args: argparse.Namespace) -> Any:
+    """The raceline's settings from ``--slide-weight`` (the library's defaults else)."""
+    from racing_lib.raceline import RacelineOptions
+
+    try:
+        return RacelineOptions(slide_weight=args.slide_weight)
+    except ValueError as error:
+        raise CliError(f"--slide-weight: {error}") from error
+
+
 def cmd_raceline(args: argparse.Namespace) -> dict[str, Any]:
     """Compute (or read from the cache) the raceline; progress goes to stderr."""
     from racing_lib.raceline import optimise
 
+    options = _raceline_options(args)
     track = _load_track(args.track)
-    line = optimise(track, method=args.method, cache=not args.no_cache, progress=True)
+    line = optimise(track, method=args.method, options=options, cache=not args.no_cache,
+                    progress=True)
     if args.out:
         line.to_csv(args.out)
     result = {
@@ -118,9 +130,10 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"--opponents must be between 0 and 5, got {args.opponents}")
     if not 2 <= args.horizon <= 100:
         raise CliError(f"--horizon must be between 2 and 100 steps, got {args.horizon}")
+    raceline_options = _raceline_options(args)
     track = _load_track(args.track)
     car = av21()
-    line = optimise(track, car, progress=True)
+    line = optimise(track, car, options=raceline_options, progress=True)
     weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
     options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3),
                           codegen=args.codegen, horizon=args.horizon)
@@ -175,6 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("mintime", "mincurv"), default="mintime")
     p.add_argument("--out", metavar="FILE.csv", help="write the raceline as CSV")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
+    slide_help = ("weight of the lap's mean squared lateral speed in the minimum-time "
+                  "cost [s/(m/s)^2] (default 0: the plain minimum lap time; see "
+                  "RacelineOptions.slide_weight)")
+    p.add_argument("--slide-weight", type=float, default=0.0, metavar="W", help=slide_help)
 
     p = add("lap", "drive closed-loop laps with the NMPC", cmd_lap)
     p.add_argument("--track", required=True, metavar="NAME|FILE")
@@ -193,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--opponents", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-drafting-cost", action="store_true")
+    p.add_argument("--slide-weight", type=float, default=0.0, metavar="W", help=slide_help)
     p.add_argument("--animate", metavar="race.html")
     p.add_argument("--codegen", action="store_true",
                    help="compile the NMPC's derivatives to C with gcc first (minutes, once; "

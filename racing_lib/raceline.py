@@ -74,6 +74,14 @@ class RacelineOptions:
         tube: half width of the corridor when the path is held (centreline, mincurv) [m].
         slip_limit: bound on |alpha_F|, |alpha_R| as a fraction of the tyre's peak slip [-].
         input_smoothing: weight of squared input changes in the cost [s].
+        slide_weight: weight of the lap's mean squared lateral speed v_y in the cost
+            [s / (m/s)^2] (ours, not the paper's); 0, the default, is the plain minimum
+            lap time. With 0 the road course's line slides through its braking S-bend
+            (s = 1850 to 2000 m) at |v_y| up to 6.8 m/s, its yaw rate swinging
+            +-0.48 rad/s (chapter 4's weaving under braking), and an NMPC with a
+            one-second horizon that follows it weaves there too (chapter 6). A weight
+            of 1 costs 0.32 s of the 69.5 s lap and halves the largest slide (3.1 m/s);
+            chapter 6 measures what it does to the passing batch.
         max_iter: IPOPT iteration limit.
         tol: IPOPT tolerance.
     """
@@ -83,6 +91,7 @@ class RacelineOptions:
     tube: float = 0.2
     slip_limit: float = 1.0
     input_smoothing: float = 1e-3
+    slide_weight: float = 0.0
     max_iter: int = 3000
     tol: float = 1e-7
 
@@ -90,9 +99,10 @@ class RacelineOptions:
         for name in ("spacing", "tube", "slip_limit", "tol"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"RacelineOptions.{name} must be positive")
-        if self.margin < 0 or self.input_smoothing < 0 or self.max_iter < 1:
-            raise ValueError("RacelineOptions: margin and input_smoothing must be >= 0, "
-                             "max_iter >= 1")
+        if (self.margin < 0 or self.input_smoothing < 0 or self.slide_weight < 0
+                or self.max_iter < 1):
+            raise ValueError("RacelineOptions: margin, input_smoothing and slide_weight "
+                             "must be >= 0, max_iter >= 1")
 
 
 # --------------------------------------------------------------------------------------
@@ -495,6 +505,9 @@ class _MinTimeProblem:
         lap_time = ca.sum2(costs)
         dW = ca.horzcat(W[:, 1:], W[:, :1]) - W
         smooth = options.input_smoothing * ca.sumsqr(dW)
+        if options.slide_weight > 0:
+            v_y = Z[3, :] * _STATE_SCALE[3]
+            smooth += options.slide_weight * ca.sum2(ca.DM(h).T * v_y**2) / track.length
         rate = dW[0, :] * _INPUT_SCALE[0] * sdot / ca.DM(h).T  # d delta / dt
 
         alpha_max = self.alpha_max = options.slip_limit * peak_slip_angle(car)

@@ -111,6 +111,16 @@ def test_race_refuses_a_horizon_out_of_range_before_any_work(capsys):
                            "steps, got 1")
 
 
+@pytest.mark.parametrize("command", ["raceline", "race"])
+def test_a_negative_slide_weight_exits_2_naming_the_option(capsys, command):
+    extra = ("--laps", "1", "--opponents", "1") if command == "race" else ()
+    status, out, err = run(capsys, command, "--track", "ims", *extra, "--slide-weight",
+                           "-1", "--json")
+    assert status == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert "--slide-weight" in err and "slide_weight" in err and "Traceback" not in err
+
+
 def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, monkeypatch):
     from shapes import oval
 
