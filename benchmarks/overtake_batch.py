@@ -26,7 +26,7 @@ from typing import Any
 
 def run(track_name: str, method: str, count: int, seed: int, index: int,
         nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool,
-        slide_weight: float = 0.0) -> dict[str, Any]:
+        slide_weight: float | None = None) -> dict[str, Any]:
     """One scenario of the batch (``index`` of ``count`` on ``seed``): its record."""
     import numpy as np
 
@@ -39,8 +39,9 @@ def run(track_name: str, method: str, count: int, seed: int, index: int,
 
     car = params.av21()
     track = load(track_name)
-    line = raceline.optimise(track, car, method,
-                             options=raceline.RacelineOptions(slide_weight=slide_weight))
+    options = (raceline.RacelineOptions() if slide_weight is None
+               else raceline.RacelineOptions(slide_weight=slide_weight))
+    line = raceline.optimise(track, car, method, options=options)
     scenario = overtake_scenarios(count, line, seed=seed)[index]
     t0 = time.perf_counter()
     record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--closing-time", type=float, help="closed-side look-ahead [s]")
     parser.add_argument("--commit-time", type=float,
                         help="side lock when clear beside and this close in time [s]")
-    parser.add_argument("--slide-weight", type=float, default=0.0,
+    parser.add_argument("--slide-weight", type=float,
                         help="the raceline's RacelineOptions.slide_weight")
     parser.add_argument("--safety", action="store_true", help="check every plan")
     parser.add_argument("--workers", type=int, default=2)
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> None:
         print(json.dumps(rows, indent=1, default=str))
         return
     print(f"settings: {nmpc or 'defaults'} {overtaking or ''}"
-          f"{f' slide_weight {args.slide_weight}' if args.slide_weight else ''}"
+          f"{'' if args.slide_weight is None else f' slide_weight {args.slide_weight}'}"
           f"{' with the plan check' if args.safety else ''}")
     print(f"{'seed':>4} {'sc':>3} {'passed':>6} {'coll':>4} {'limit':>5} {'fail':>4} "
           f"{'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} {'wall [s]':>8}")

@@ -59,6 +59,8 @@ def _raceline_options(args: argparse.Namespace) -> Any:
     """The raceline's settings from ``--slide-weight`` (the library's defaults else)."""
     from racing_lib.raceline import RacelineOptions
 
+    if args.slide_weight is None:
+        return RacelineOptions()
     try:
         return RacelineOptions(slide_weight=args.slide_weight)
     except ValueError as error:
@@ -189,9 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE.csv", help="write the raceline as CSV")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
     slide_help = ("weight of the lap's mean squared lateral speed in the minimum-time "
-                  "cost [s/(m/s)^2] (default 0: the plain minimum lap time; see "
-                  "RacelineOptions.slide_weight)")
-    p.add_argument("--slide-weight", type=float, default=0.0, metavar="W", help=slide_help)
+                  "cost [s/(m/s)^2] (default: RacelineOptions.slide_weight, 0, the "
+                  "plain minimum lap time)")
+    p.add_argument("--slide-weight", type=float, metavar="W", help=slide_help)
 
     p = add("lap", "drive closed-loop laps with the NMPC", cmd_lap)
     p.add_argument("--track", required=True, metavar="NAME|FILE")
@@ -210,7 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--opponents", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-drafting-cost", action="store_true")
-    p.add_argument("--slide-weight", type=float, default=0.0, metavar="W", help=slide_help)
+    p.add_argument("--slide-weight", type=float, metavar="W", help=slide_help)
     p.add_argument("--animate", metavar="race.html")
     p.add_argument("--codegen", action="store_true",
                    help="compile the NMPC's derivatives to C with gcc first (minutes, once; "

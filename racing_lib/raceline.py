@@ -505,9 +505,10 @@ class _MinTimeProblem:
         lap_time = ca.sum2(costs)
         dW = ca.horzcat(W[:, 1:], W[:, :1]) - W
         smooth = options.input_smoothing * ca.sumsqr(dW)
+        slide = 0.0  # left out of the NLP at weight 0: the plain minimum-time problem
         if options.slide_weight > 0:
             v_y = Z[3, :] * _STATE_SCALE[3]
-            smooth += options.slide_weight * ca.sum2(ca.DM(h).T * v_y**2) / track.length
+            slide = options.slide_weight * ca.sum2(ca.DM(h).T * v_y**2) / track.length
         rate = dW[0, :] * _INPUT_SCALE[0] * sdot / ca.DM(h).T  # d delta / dt
 
         alpha_max = self.alpha_max = options.slip_limit * peak_slip_angle(car)
@@ -533,7 +534,7 @@ class _MinTimeProblem:
                           "linear_solver": "mumps"}}
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("raceline", "ipopt",
-                                {"x": variables, "f": lap_time + smooth, "g": g}, opts)
+                                {"x": variables, "f": lap_time + smooth + slide, "g": g}, opts)
         self.build_s = time.perf_counter() - t0
 
     def solve(self, n_low: np.ndarray, n_high: np.ndarray,

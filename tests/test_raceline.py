@@ -9,6 +9,7 @@ from racing_lib.params import av21
 from racing_lib.raceline import (
     Raceline,
     RacelineError,
+    RacelineOptions,
     optimise,
     projection_accuracy,
 )
@@ -114,13 +115,10 @@ def test_an_unknown_method_is_refused():
         optimise(oval(), CAR, "fastest")
 
 
-
-def test_the_slide_weight_trades_a_little_lap_time_for_less_sliding(lines, cache):
+def test_the_slide_weight_trades_a_little_lap_time_for_less_sliding(lines):
     """A line with slide_weight 1 slides less than the plain minimum-time line (the
     default) and is at most 3 % slower (1.9 % on this oval, all tight turns; 0.5 % on
     the road course); a negative weight is refused."""
-    from racing_lib.raceline import RacelineOptions
-
     track, _, plain = lines
     smooth = optimise(track, CAR, "mintime", options=RacelineOptions(slide_weight=1.0))
     assert np.sqrt(np.mean(smooth.vy**2)) < np.sqrt(np.mean(plain.vy**2))
