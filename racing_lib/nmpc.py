@@ -288,6 +288,7 @@ class Plan:
 
 
 _N_REF = 15  # rows of the local raceline model per stage
+CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner._arguments)
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 
 
@@ -853,9 +854,19 @@ class Planner:
                    alpha_cd: Any) -> tuple[np.ndarray, np.ndarray, list[Opponent],
                                            np.ndarray]:
         """:meth:`solve`'s arguments as arrays: the opponents cut to ``max_opponents``,
-        alpha_cd 1 (no tow) at every stage when not given."""
+        alpha_cd 1 (no tow) at every stage when not given.
+
+        A car at rest is planned from a creep of :data:`CREEP_SPEED` along its heading:
+        the speed sqrt(v_x^2 + v_y^2) in the path rows has no derivative at 0, and IPOPT
+        stops at once with Invalid_Number_Detected. A moving car's state is untouched.
+        """
         opt = self.options
-        state = np.asarray(state, dtype=float).ravel()
+        state = np.array(state, dtype=float).ravel()
+        if state.size != N_STATES or not np.all(np.isfinite(state)):
+            raise ValueError(f"Planner.solve: the state must be {N_STATES} finite numbers "
+                             f"[X, Y, phi, v_x, v_y, r], got {state.tolist()}")
+        if np.hypot(state[3], state[4]) < CREEP_SPEED:
+            state[3] = CREEP_SPEED
         u_prev = np.asarray(u_prev, dtype=float).ravel()
         opponents = list(opponents or [])[:opt.max_opponents]
         alpha_cd = (np.ones(opt.horizon) if alpha_cd is None

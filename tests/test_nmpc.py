@@ -163,6 +163,29 @@ def test_two_seconds_of_closed_loop_follow_the_raceline(setup):
     assert log.summary()["solves"] == 50
 
 
+def test_a_car_at_rest_gets_going_and_its_solves_converge(setup):
+    """At v = 0 the speed in the path rows has no derivative; the planner starts from a
+    creep instead, so the first solves may fail (counted) but never with a NaN, and the
+    car pulls away under the plans."""
+    from racing_lib.simulation import drive_laps
+
+    track, line = setup
+    log = drive_laps(line, track, CAR, laps=1, options=NMPCOptions(max_opponents=0),
+                     x0=start_state(line, speed=0.0), max_time=2.0)
+    assert "Invalid_Number_Detected" not in log.statuses
+    assert log.success[-25:].all()  # the last second of plans converged
+    assert np.hypot(*log.states[-1, 3:5]) > 5.0  # moving after 2 s at full throttle
+
+
+def test_a_state_that_is_not_six_finite_numbers_is_refused(setup):
+    track, line = setup
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=0))
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        planner.solve([0.0, 0.0, 0.0, np.nan, 0.0, 0.0], 0.0)
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        planner.solve([0.0, 0.0, 0.0, 30.0], 0.0)
+
+
 @pytest.mark.parametrize("cost,start", [("paper", "offset"), ("paper", "angle"),
                                         ("contouring", "offset"), ("contouring", "slow")])
 def test_a_lap_from_off_the_raceline_stays_inside_the_track(setup, cost, start):
