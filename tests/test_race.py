@@ -293,10 +293,10 @@ def test_a_small_seeded_batch_of_passes_has_no_collision_and_stays_on_track(setu
     """The chapter-6 batch in small: three seeded scenarios on the oval, each raced until
     the ego car is 10 m ahead (or 12 s are up).
 
-    A known failure this does not cover (issue 5 is open for it): seeds 1 and 2 each
-    have one scenario where the ego car gets alongside on the inside just before the
-    oval's tight turn (R = 40 m) and the opponent, which does not yield, squeezes it
-    against the inside edge at the apex: one collision each."""
+    A known failure this does not cover (issue 5's goal, not met; see chapter 6): seeds 1
+    and 2 each have one scenario where the ego car gets alongside on the inside just
+    before the oval's tight turn (R = 40 m) and the opponent, which does not yield,
+    squeezes it against the inside edge at the apex: one collision each."""
     from racing_lib.simulation import overtake_scenarios, run_overtake
 
     track, line = setup
