@@ -9,7 +9,8 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
 
     python benchmarks/overtake_batch.py [--track road] [--method mintime] [--count 20]
                                         [--seeds 0 1] [--horizon 25] [--max-lateral-speed 8]
-                                        [--speed-margin 0.97] [--rate-weight 2] [--vicinity 15]
+                                        [--speed-margin 0.97] [--rate-weight 2]
+                                        [--slack-weight 1000] [--vicinity 15]
                                         [--closing-time 0] [--commit-time 1] [--slide-weight 1]
                                         [--safety]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
@@ -69,6 +70,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--speed-margin", type=float, help="speed ceiling [-]")
     parser.add_argument("--rate-weight", type=float,
                         help="NMPC weight of the steering rate and throttle steps")
+    parser.add_argument("--slack-weight", type=float,
+                        help="NMPC weight of the track-limit slack (linear and quadratic)")
     parser.add_argument("--vicinity", type=float, help="Algorithm 1's T_d [m]")
     parser.add_argument("--closing-time", type=float, help="closed-side look-ahead [s]")
     parser.add_argument("--commit-time", type=float,
@@ -82,7 +85,8 @@ def main(argv: list[str] | None = None) -> None:
     nmpc = {key: value for key, value in (("horizon", args.horizon),
                                           ("max_lateral_speed", args.max_lateral_speed),
                                           ("speed_margin", args.speed_margin),
-                                          ("rate_weight", args.rate_weight))
+                                          ("rate_weight", args.rate_weight),
+                                          ("slack_weight", args.slack_weight))
             if value is not None}
     overtaking = {key: value for key, value in (("vicinity", args.vicinity),
                                                 ("closing_time", args.closing_time),
