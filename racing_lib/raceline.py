@@ -33,10 +33,8 @@ The methods:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
@@ -49,6 +47,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 from scipy.sparse import coo_matrix
 
+from racing_lib import cache as cache_module
+from racing_lib.cache import cache_dir
 from racing_lib.params import VehicleParams, av21
 from racing_lib.tire import axle_lateral_force
 from racing_lib.track import Track
@@ -56,7 +56,6 @@ from racing_lib.vehicle import forces, lateral_limit, model, rk4, velocity_deriv
 
 log = logging.getLogger(__name__)
 
-CACHE_VERSION = 2
 METHODS = ("mintime", "mincurv")
 
 
@@ -301,7 +300,8 @@ class Raceline:
                   f"centreline_lap_time_s={self.centreline_lap_time:.4f}\n"
                   "s_m,x_m,y_m,vx_world_mps,vy_world_mps,speed_mps,curvature_1pm,n_m,"
                   "vx_body_mps,vy_body_mps,delta_rad,D,yaw_rate_radps")
-        np.savetxt(path, table, delimiter=",", header=header, fmt="%.6f")
+        # 17 significant digits: the text reads back as the same float64 values.
+        np.savetxt(path, table, delimiter=",", header=header, fmt="%.17g")
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Raceline:
@@ -311,8 +311,13 @@ class Raceline:
             raise FileNotFoundError(f"no raceline file {path}")
         with path.open() as fh:
             first = fh.readline()
-        meta = dict(item.strip().split("=", 1) for item in first.lstrip("# ").split(";")[1:])
-        table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        try:
+            meta = dict(item.strip().split("=", 1)
+                        for item in first.lstrip("# ").split(";")[1:])
+            table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        except ValueError as err:
+            raise ValueError(f"{path}: not a raceline file written by to_csv "
+                             f"({str(err).splitlines()[0]})") from err
         if table.shape[1] != 13 or not np.all(np.isfinite(table)):
             raise ValueError(f"{path}: expected 13 finite columns per row")
         return cls(x=table[:, 1], y=table[:, 2], speed=table[:, 5], n=table[:, 7],
@@ -796,22 +801,40 @@ def projection_accuracy(line: Raceline, track: Track,
     return out
 
 
-def cache_dir() -> Path:
-    """Where racelines are cached: $RACING_LIB_CACHE, else the user's cache folder."""
-    root = os.environ.get("RACING_LIB_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "racing_lib"
+# The arrays an entry stores: Raceline's inputs, from which it derives everything else.
+_COLUMNS = ("x", "y", "speed", "vx", "vy", "n", "yaw_rate")
 
 
 def _cache_key(track: Track, car: VehicleParams, method: str, options: RacelineOptions) -> str:
-    h = hashlib.sha256()
-    for a in (track.x, track.y, track.w_left, track.w_right):
-        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    h.update(json.dumps({"car": asdict(car), "method": method, "options": asdict(options),
-                         "version": CACHE_VERSION}, sort_keys=True, default=str).encode())
-    return h.hexdigest()[:24]
+    geometry = {"x": track.x, "y": track.y, "w_left": track.w_left, "w_right": track.w_right}
+    settings = {"car": asdict(car), "method": method, "options": asdict(options)}
+    return cache_module.key(geometry, settings)
+
+
+def _to_entry(line: Raceline) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    arrays = {name: getattr(line, name) for name in _COLUMNS}
+    arrays["delta"], arrays["D"] = line.inputs[:, 0], line.inputs[:, 1]
+    meta = {"method": line.method, "track_name": line.track_name,
+            "centreline_lap_time": line.centreline_lap_time, "compute_s": line.compute_s,
+            "stats": line.stats}
+    return arrays, meta
+
+
+def _from_entry(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Raceline:
+    return Raceline(**{name: arrays[name] for name in _COLUMNS},
+                    inputs=np.column_stack([arrays["delta"], arrays["D"]]),
+                    method=meta["method"], track_name=meta["track_name"],
+                    centreline_lap_time=float(meta["centreline_lap_time"]),
+                    compute_s=float(meta["compute_s"]), stats=dict(meta["stats"]))
+
+
+def _cached(path: Path, key: str, track: Track) -> Raceline | None:
+    entry = cache_module.load(path, key=key, required=(*_COLUMNS, "delta", "D"))
+    if entry is None:
+        return None
+    line = _from_entry(*entry)
+    line.track_name, line.compute_s = track.name, 0.0
+    return line
 
 
 def optimise(track: Track, car: VehicleParams | None = None, method: str = "mintime", *,
@@ -825,7 +848,9 @@ def optimise(track: Track, car: VehicleParams | None = None, method: str = "mint
         method: "mintime" (minimum lap time with the full model) or "mincurv"
             (minimum-curvature path with a quasi-steady speed profile).
         options: problem settings.
-        cache: read and write the on-disk cache (keyed by track, car, method, options).
+        cache: read and write the on-disk cache (:mod:`racing_lib.cache`: keyed by the
+            track to 1 micrometre, car, method, options and package versions; full
+            precision, so a cached line equals a fresh one to the last bit).
         progress: log the stages at INFO level.
 
     Raises:
@@ -836,13 +861,28 @@ def optimise(track: Track, car: VehicleParams | None = None, method: str = "mint
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     car, options = car or av21(), options or RacelineOptions()
     say = log.info if progress else log.debug
-    path = cache_dir() / "raceline" / f"{_cache_key(track, car, method, options)}.csv"
-    if cache and path.is_file():
-        say("raceline read from cache %s", path)
-        line = Raceline.from_csv(path)
-        line.track_name = track.name
-        return line
+    if not cache:
+        return _compute(track, car, method, options, say)
+    key = _cache_key(track, car, method, options)
+    path = cache_module.check_writable(cache_module.cache_dir() / "raceline") / f"{key}.npz"
+    line = _cached(path, key, track)
+    if line is None:
+        with cache_module.locked(path):
+            line = _cached(path, key, track)  # computed meanwhile by another process?
+            if line is None:
+                line = _compute(track, car, method, options, say)
+                arrays, meta = _to_entry(line)
+                cache_module.store(path, arrays, {**meta, "key": key})
+                # Returned as it will be read back, so a fresh line and a cached one agree.
+                line = _from_entry(arrays, json.loads(json.dumps(meta, default=str)))
+                return line
+    say("raceline read from cache %s", path)
+    return line
 
+
+def _compute(track: Track, car: VehicleParams, method: str, options: RacelineOptions,
+             say: Any) -> Raceline:
+    """The raceline itself (see :func:`optimise`), without the cache."""
     t0 = time.perf_counter()
     low, high = track_limits(track, car, options)
     s = _grid(track, options.spacing)
@@ -868,12 +908,10 @@ def optimise(track: Track, car: VehicleParams | None = None, method: str = "mint
                                 f"centreline lap ({centre_time:.3f} s): a poor local optimum")
         line = _to_raceline(track, sol, method, centre_time, time.perf_counter() - t0)
     line.stats.update(check(line, track, car, options))
-    if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        line.to_csv(path)
     return line
 
 
-__all__ = ["METHODS", "Raceline", "RacelineError", "RacelineOptions", "centreline_lap_time",
+__all__ = ["METHODS", "Raceline", "RacelineError", "RacelineOptions", "cache_dir",
+           "centreline_lap_time",
            "check", "dynamic_defects", "min_curvature_offsets", "optimise",
            "projection_accuracy", "quasi_steady_speed"]
