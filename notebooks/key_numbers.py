@@ -24,6 +24,24 @@ executed the chapter, not checked": they are as reproducible as the machine they
 `collect` enforces both rules: a ``KEY_NUMBERS`` line must come from a cell that starts
 with ``# NBVAL_CHECK_OUTPUT``, a ``KEY_NUMBERS_MEASURED`` line from one that does not.
 
+Tolerances. Numbers from a solver or a closed loop move with the last bit of the floating
+point (another CPU's BLAS kernel, maths without FMA, a raceline solved afresh), so they
+are not compared as text. Their report cell has no ``# NBVAL_CHECK_OUTPUT`` marker and
+passes ``tolerances`` instead::
+
+    report("05_cost_terms", numbers, tolerances={
+        "*_lap_s": Tolerance(abs=0.05, why="closed-loop lap, measured spread 0.02 s"),
+        "*_failures": unchecked("a solve near IPOPT's limit fails or not"),
+    })
+
+``report`` then compares every number with the one stored in the notebook's own file
+(``notebooks/NAME.ipynb``, the committed output) and raises :class:`KeyNumbersMovedError`
+naming each number that moved by more than its tolerance, and by how much. A key is
+matched by its exact name first, then by the first ``fnmatch`` pattern that fits, in
+the order given; a key that no entry names must be equal. With ``$KEY_NUMBERS_RECORD``
+set (``scripts/execute_notebooks.py`` sets it) nothing is compared: the run is the new
+reference.
+
 Rounding. nbval compares text, so a number must be printed with no more digits than
 reproduce. Either round each float yourself (``round(x, 2)``: the precision is then
 visible where the number is chosen) or pass ``sig=3`` to round every float to that many
@@ -33,9 +51,12 @@ so that a forgotten rounding is an error and not a flaky check.
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
+import os
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
@@ -44,13 +65,103 @@ MARKER = "KEY_NUMBERS"
 MEASURED_MARKER = "KEY_NUMBERS_MEASURED"
 CHECK_TAG = "# NBVAL_CHECK_OUTPUT"
 MAX_DIGITS = 6  # significant digits a reported float may have
+TOLERANCE_ARG = "tolerances="  # a report cell checked with tolerances says so in its source
+RECORD_ENV = "KEY_NUMBERS_RECORD"  # set: report records, it does not compare
+HERE = Path(__file__).resolve().parent
 
-__all__ = ["KeyNumbers", "KeyNumbersError", "collect", "format_line", "parse_line", "read_notebook",
-           "report"]
+__all__ = ["KeyNumbers", "KeyNumbersError", "KeyNumbersMovedError", "Tolerance", "collect",
+           "compare", "format_line", "parse_line", "read_notebook", "report", "unchecked"]
 
 
 class KeyNumbersError(ValueError):
     """A chapter's key numbers are missing or malformed; the message names the notebook."""
+
+
+class KeyNumbersMovedError(AssertionError):
+    """A fresh run's key numbers differ from the stored ones by more than their
+    tolerances; the message lists each number, its two values and the tolerance."""
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far a fresh number may be from the stored one: ``abs + rel * |stored|``.
+
+    Attributes:
+        abs: absolute tolerance, in the number's unit (default 0).
+        rel: relative tolerance [-] (default 0).
+        why: where the tolerance comes from (the measured spread), shown in a failure.
+    """
+
+    abs: float = 0.0
+    rel: float = 0.0
+    why: str = ""
+
+    def __post_init__(self) -> None:
+        if not (self.abs >= 0 and self.rel >= 0):
+            raise ValueError(f"tolerances must be >= 0, got abs={self.abs}, rel={self.rel}")
+
+    @property
+    def checked(self) -> bool:
+        """False for :func:`unchecked` (an infinite tolerance)."""
+        return math.isfinite(self.abs) and math.isfinite(self.rel)
+
+    def allows(self, stored: object, fresh: object) -> bool:
+        """Whether ``fresh`` is within the tolerance of ``stored``. Anything that is not
+        a number (bool, str, None) must be equal, unless the number is unchecked."""
+        if not self.checked:
+            return True
+        numeric = (int, float)
+        if (isinstance(stored, bool) or isinstance(fresh, bool)
+                or not isinstance(stored, numeric) or not isinstance(fresh, numeric)):
+            return stored == fresh
+        # 1e-9 of slack: a tolerance equal to the rounding step is met by a one-step move.
+        return abs(fresh - stored) <= self.abs + self.rel * abs(stored) + 1e-9
+
+
+def unchecked(why: str) -> Tolerance:
+    """A number that is reported but not compared, with the reason (a count that can
+    flip, the side of a near-tie)."""
+    if not why:
+        raise ValueError("say why a number is left unchecked")
+    return Tolerance(abs=math.inf, why=why)
+
+
+EXACT = Tolerance()
+
+
+def _tolerance_for(key: str, tolerances: Mapping[str, Tolerance]) -> Tolerance:
+    if key in tolerances:
+        return tolerances[key]
+    for pattern, tolerance in tolerances.items():
+        if fnmatch.fnmatchcase(key, pattern):
+            return tolerance
+    return EXACT
+
+
+def _describe(key: str, stored: object, fresh: object, tolerance: Tolerance) -> str:
+    text = f"{key}: stored {stored!r}, now {fresh!r}"
+    numeric = (isinstance(stored, (int, float)) and isinstance(fresh, (int, float))
+               and not isinstance(stored, bool) and not isinstance(fresh, bool))
+    if numeric:
+        text += f" (moved {fresh - stored:+.6g}"
+        limit = tolerance.abs + tolerance.rel * abs(stored)
+        text += f", allowed {limit:.6g}" if limit else ", must be equal"
+        text += f": {tolerance.why})" if tolerance.why else ")"
+    return text
+
+
+def compare(stored: Mapping[str, object], fresh: Mapping[str, object],
+            tolerances: Mapping[str, Tolerance] | None = None) -> list[str]:
+    """One line per key number of ``fresh`` that moved beyond its tolerance from
+    ``stored``, or that only one of them has; an empty list when all hold."""
+    tolerances = tolerances or {}
+    problems = [f"{key}: new, not in the stored output" for key in sorted(set(fresh) - set(stored))]
+    problems += [f"{key}: stored, missing now" for key in sorted(set(stored) - set(fresh))]
+    for key in sorted(set(stored) & set(fresh)):
+        tolerance = _tolerance_for(key, tolerances)
+        if not tolerance.allows(stored[key], fresh[key]):
+            problems.append(_describe(key, stored[key], fresh[key], tolerance))
+    return problems
 
 
 def _significant(value: float, digits: int) -> float:
@@ -108,7 +219,7 @@ def format_line(chapter: str, numbers: Mapping[str, object], *, sig: int | None 
 
 
 def report(chapter: str, numbers: Mapping[str, object], *, sig: int | None = None,
-           measured: bool = False) -> None:
+           measured: bool = False, tolerances: Mapping[str, Tolerance] | None = None) -> None:
     """Print the chapter's key numbers as one marked JSON line (see the module docstring).
 
     Args:
@@ -119,8 +230,24 @@ def report(chapter: str, numbers: Mapping[str, object], *, sig: int | None = Non
             float must then have at most ``MAX_DIGITS`` significant digits).
         measured: wall-clock measurements, printed with ``KEY_NUMBERS_MEASURED`` in a cell
             that nbval does not check.
+        tolerances: compare with the stored numbers of ``notebooks/<chapter>.ipynb``
+            within these tolerances (key or pattern -> :class:`Tolerance`) and raise
+            :class:`KeyNumbersMovedError` if any moved further; default None, for a cell that
+            nbval checks as text.
+
+    Example:
+        >>> report("00_demo", {"lap_s": 71.7})
+        KEY_NUMBERS {"chapter": "00_demo", "numbers": {"lap_s": 71.7}}
     """
-    print(format_line(chapter, numbers, sig=sig, measured=measured))
+    line = format_line(chapter, numbers, sig=sig, measured=measured)
+    print(line)
+    if tolerances is None or measured or os.environ.get(RECORD_ENV):
+        return
+    stored = read_notebook(HERE / f"{chapter}.ipynb")["numbers"]
+    problems = compare(stored, parse_line(line)[3], tolerances)
+    if problems:
+        raise KeyNumbersMovedError(f"{chapter}: {len(problems)} key number(s) moved beyond their "
+                              "tolerance:\n  " + "\n  ".join(problems))
 
 
 def parse_line(line: str) -> tuple[str, bool, str, dict]:
@@ -175,7 +302,8 @@ def read_notebook(path: str | Path) -> dict:
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
-        checked = cell.source.lstrip().startswith(CHECK_TAG)
+        checked = (cell.source.lstrip().startswith(CHECK_TAG)
+                   or TOLERANCE_ARG in cell.source)
         calls_report = "report(" in cell.source
         reporting_cells += calls_report
         errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
@@ -198,8 +326,8 @@ def read_notebook(path: str | Path) -> dict:
                 )
             if not measured and not checked:
                 raise KeyNumbersError(
-                    f"{where}: key numbers in a cell without {CHECK_TAG} (nbval would not "
-                    "check that they reproduce)"
+                    f"{where}: key numbers in a cell without {CHECK_TAG} or tolerances= "
+                    "(nothing would check that they reproduce)"
                 )
             if measured in found:
                 raise KeyNumbersError(f"{where}: a second {'measured ' * measured}report")

@@ -211,7 +211,7 @@ def _code_cells(path: Path) -> list:
 @pytest.mark.parametrize("path", CHAPTERS, ids=lambda p: p.stem)
 def test_every_chapter_ends_with_its_checked_report(path):
     last = _code_cells(path)[-1].source
-    assert last.startswith("# NBVAL_CHECK_OUTPUT\n"), (
+    assert last.startswith("# NBVAL_CHECK_OUTPUT\n") or kn.TOLERANCE_ARG in last, (
         f"{path.name}: the last code cell must be the checked key-numbers cell")
     assert f'report("{path.stem}", ' in last, f"{path.name}: report under another name"
 
@@ -220,7 +220,8 @@ def test_every_chapter_ends_with_its_checked_report(path):
 def test_the_key_numbers_are_introduced_in_words(path):
     cells = nbformat.read(path, as_version=4).cells
     first_report = next(i for i, c in enumerate(cells)
-                        if c.cell_type == "code" and "from key_numbers import report" in c.source)
+                        if c.cell_type == "code" and "report(" in c.source
+                        and "from key_numbers import" in c.source)
     before = cells[first_report - 1]
     assert before.cell_type == "markdown" and "key numbers" in before.source.lower()
     assert any(c.cell_type == "markdown" and "## Key numbers" in c.source for c in cells), (
@@ -240,9 +241,10 @@ def test_timings_are_not_in_checked_cells(path):
     """A cell that reports measured numbers carries no marker; a checked report cell
     reports no solve time, wall time or real-time factor."""
     for cell in _code_cells(path):
-        if "from key_numbers import report" not in cell.source:
+        if "from key_numbers import" not in cell.source or "report(" not in cell.source:
             continue
-        checked = cell.source.startswith("# NBVAL_CHECK_OUTPUT")
+        checked = (cell.source.startswith("# NBVAL_CHECK_OUTPUT")
+                   or kn.TOLERANCE_ARG in cell.source)
         assert checked != ("measured=True" in cell.source), cell.source[:80]
         if checked:
             for word in ("solve_ms", "wall", "realtime_factor", "perf_counter"):
@@ -268,3 +270,95 @@ def test_the_reproducibility_table_is_not_left_provisional():
     assert "not measured yet" not in stored and "MISSING" not in stored, (
         "notebooks/10_reproducibility.ipynb still shows the provisional table: execute it "
         "again (python scripts/execute_notebooks.py notebooks/10_reproducibility.ipynb)")
+
+
+# --- tolerances ----------------------------------------------------------------------------
+
+
+def test_a_tolerance_allows_up_to_its_bound_and_not_past_it():
+    tol = kn.Tolerance(abs=0.05, rel=0.01)
+    assert tol.allows(10.0, 10.0 + 0.05 + 0.1 - 1e-6)
+    assert not tol.allows(10.0, 10.0 + 0.05 + 0.1 + 1e-6)
+    assert tol.allows(3, 3)
+    assert not kn.Tolerance().allows(71.7, 71.71)
+
+
+def test_a_tolerance_equal_to_the_rounding_step_allows_one_step():
+    assert kn.Tolerance(abs=0.1).allows(69.5, 69.4)
+    assert not kn.Tolerance(abs=0.1).allows(69.5, 69.3)
+
+
+def test_words_and_flags_must_be_equal_and_unchecked_numbers_are_free():
+    tol = kn.Tolerance(abs=10.0)
+    assert not tol.allows(True, False) and not tol.allows("left", "right")
+    assert not tol.allows(None, 1.0)
+    free = kn.unchecked("a near-tie")
+    assert free.allows(True, False) and free.allows(2, 9) and not free.checked
+
+
+def test_a_tolerance_must_be_non_negative_and_unchecked_must_say_why():
+    with pytest.raises(ValueError, match=">= 0"):
+        kn.Tolerance(abs=-1.0)
+    with pytest.raises(ValueError, match="why"):
+        kn.unchecked("")
+
+
+def test_compare_takes_the_exact_key_before_the_first_matching_pattern():
+    tolerances = {"road_lap_s": kn.Tolerance(), "*_lap_s": kn.Tolerance(abs=0.1),
+                  "*": kn.Tolerance(abs=100.0)}
+    stored = {"road_lap_s": 71.7, "ims_lap_s": 47.9, "distance_m": 4190.0}
+    assert kn.compare(stored, {"road_lap_s": 71.7, "ims_lap_s": 48.0,
+                               "distance_m": 4280.0}, tolerances) == []
+    moved = kn.compare(stored, {"road_lap_s": 71.71, "ims_lap_s": 48.1,
+                                "distance_m": 4190.0}, tolerances)
+    assert [m.split(":")[0] for m in moved] == ["ims_lap_s", "road_lap_s"]
+
+
+def test_compare_names_new_and_missing_numbers():
+    moved = kn.compare({"a": 1, "b": 2}, {"a": 1, "c": 3})
+    assert moved == ["c: new, not in the stored output", "b: stored, missing now"]
+
+
+def _stored_chapter(folder: Path, numbers: dict) -> None:
+    cell = new_code_cell('report("05_x", numbers, tolerances=TOLERANCES)')
+    cell.outputs = [new_output("stream", name="stdout",
+                               text=kn.format_line("05_x", numbers) + "\n")]
+    _notebook(folder / "05_x.ipynb", [cell])
+
+
+def test_report_with_tolerances_compares_with_the_stored_notebook(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(kn, "HERE", tmp_path)
+    monkeypatch.delenv(kn.RECORD_ENV, raising=False)
+    _stored_chapter(tmp_path, {"lap_s": 71.70, "failures": 2, "passed": True})
+    tolerances = {"lap_s": kn.Tolerance(abs=0.05, why="measured 0.02 s"),
+                  "failures": kn.unchecked("a solve at IPOPT's limit")}
+    kn.report("05_x", {"lap_s": 71.74, "failures": 5, "passed": True}, tolerances=tolerances)
+    assert capsys.readouterr().out.startswith("KEY_NUMBERS {")
+    with pytest.raises(kn.KeyNumbersMovedError) as err:
+        kn.report("05_x", {"lap_s": 71.76, "failures": 2, "passed": False},
+                  tolerances=tolerances)
+    message = str(err.value)
+    assert "2 key number(s) moved" in message
+    assert "lap_s: stored 71.7, now 71.76 (moved +0.06, allowed 0.05: measured 0.02 s)" in message
+    assert "passed: stored True, now False" in message
+
+
+def test_report_records_without_comparing_when_asked(tmp_path, monkeypatch):
+    monkeypatch.setattr(kn, "HERE", tmp_path)
+    monkeypatch.setenv(kn.RECORD_ENV, "1")
+    _stored_chapter(tmp_path, {"lap_s": 71.70})
+    kn.report("05_x", {"lap_s": 99.0}, tolerances={})  # no error: a new reference
+
+
+def test_a_report_with_tolerances_counts_as_checked(tmp_path):
+    _stored_chapter(tmp_path, {"lap_s": 71.70})
+    assert kn.read_notebook(tmp_path / "05_x.ipynb")["numbers"] == {"lap_s": 71.7}
+
+
+@pytest.mark.parametrize("path", [p for p in CHAPTERS if p.stem[:2] in
+                                  ("04", "05", "06", "07", "08", "09")], ids=lambda p: p.stem)
+def test_the_solver_chapters_check_their_key_numbers_with_tolerances(path):
+    """Chapters 4 to 9 report numbers from IPOPT or a closed loop: compared within
+    tolerances, not as text (last-bit floating-point changes move them)."""
+    last = _code_cells(path)[-1].source
+    assert kn.TOLERANCE_ARG in last and not last.startswith("# NBVAL_CHECK_OUTPUT")
