@@ -2,6 +2,7 @@
 #
 #   make book    build the book (book/_build/html/intro.html)
 #   make test    lint, unit tests, every notebook, strict book build, browser check
+#                (chapters 4 to 7 with another CPU's floating point, as make test-portable)
 #
 # On a fresh machine these two commands are the whole set-up: the first one
 # creates the virtualenv $(VENV), installs the package with its extras and
@@ -53,9 +54,20 @@ NBVAL_REPORT ?= nbval
 # unit tests and the other chapters together, so the two cores stay busy.
 NB_BESIDE ?= notebooks/05_cost_terms.ipynb notebooks/06_overtaking.ipynb
 LOGS := build/logs
+# Another CPU's floating point: numpy's OpenBLAS forced to an older kernel, glibc's maths
+# without FMA and AVX2, and an empty raceline cache, so that every raceline is solved
+# afresh under them. The stored outputs were computed with neither, so the chapters'
+# checks must hold across such a change. `make test` runs PORTABLE_NOTEBOOKS this way.
+PORTABLE_ENV := OPENBLAS_CORETYPE=Sandybridge GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA
+PORTABLE_CACHE := $(abspath build/portable-cache)
+PORTABLE_NOTEBOOKS ?= notebooks/04_raceline.ipynb notebooks/05_cost_terms.ipynb \
+    notebooks/06_overtaking.ipynb notebooks/07_drafting_in_traffic.ipynb
+# Set by the portable targets: the environment nbval's kernels run in.
+NBVAL_ENV ?=
 
-.PHONY: help venv lint unit unit-and-nbval notebooks nbval book book-strict book-assets book-toc \
-        check-offline browser-check chromium test clean distclean
+.PHONY: help venv lint unit unit-and-nbval notebooks nbval nbval-portable test-portable book \
+        book-strict book-assets book-toc check-offline browser-check chromium test clean \
+        distclean
 
 help:
 	@echo "make book           build the book into $(HTML)"
@@ -65,6 +77,7 @@ help:
 	@echo "make unit-and-nbval the unit tests and nbval in two lanes side by side (as make test)"
 	@echo "make notebooks      re-execute notebooks/ in place (commit the outputs afterwards)"
 	@echo "make nbval          pytest --nbval-lax notebooks/ (cell timeout $(NBVAL_CELL_TIMEOUT) s)"
+	@echo "make test-portable  nbval on chapters 4-7 with another CPU's floating point, empty cache"
 	@echo "make book-assets    npm ci in book/ and copy MathJax, RequireJS, widget manager to book/_offline"
 	@echo "make browser-check  headless Chromium renders the built book (installs chromium when root)"
 	@echo "make clean          remove build output (keeps $(VENV) and book/node_modules)"
@@ -107,10 +120,23 @@ nbval: $(STAMP)
 ifeq ($(NOTEBOOKS),)
 	@echo "nbval: no notebooks in notebooks/ - nothing to run"
 else
-	$(BIN)/pytest --nbval-lax --nbval-current-env \
+	$(NBVAL_ENV) $(BIN)/pytest --nbval-lax --nbval-current-env \
 	    --nbval-cell-timeout=$(NBVAL_CELL_TIMEOUT) \
 	    --junitxml=$(REPORTS)/$(NBVAL_REPORT).xml $(PYTEST_ARGS) $(NOTEBOOKS)
 endif
+
+# nbval on NOTEBOOKS under PORTABLE_ENV, with the raceline cache PORTABLE_CACHE (which
+# test-portable and make test empty first; lanes running side by side share it, and the
+# cache's lock makes the second wait for a raceline the first is computing).
+nbval-portable: $(STAMP)
+	@mkdir -p $(PORTABLE_CACHE)
+	@echo "nbval-portable: $(PORTABLE_ENV), raceline cache $(PORTABLE_CACHE)"
+	$(MAKE) nbval NBVAL_ENV="env $(PORTABLE_ENV) RACING_LIB_CACHE=$(PORTABLE_CACHE)" \
+	    NBVAL_REPORT=$(NBVAL_REPORT)
+
+test-portable: $(STAMP)
+	rm -rf $(PORTABLE_CACHE)
+	$(MAKE) nbval-portable NOTEBOOKS="$(PORTABLE_NOTEBOOKS)" NBVAL_REPORT=nbval-portable
 
 # --- book --------------------------------------------------------------------
 
@@ -156,15 +182,18 @@ test: $(STAMP)
 	@$(BIN)/python scripts/test_summary.py $(REPORTS)
 
 # The unit tests and nbval, in two lanes side by side: $(NB_BESIDE) in one, the unit
-# tests and then the other notebooks in the other. Each lane's output is kept in
-# $(LOGS) and printed when both are done; the step fails if either lane failed.
+# tests and then the other notebooks in the other. Notebooks of PORTABLE_NOTEBOOKS run
+# under PORTABLE_ENV with an emptied raceline cache (as make test-portable), the others
+# as they are. Each lane's output is kept in $(LOGS) and printed when both are done; the
+# step fails if either lane failed.
+REST := $(filter-out $(NB_BESIDE),$(NOTEBOOKS))
 unit-and-nbval: $(STAMP)
-	@mkdir -p $(LOGS)
-	@( rc=0; $(MAKE) nbval NOTEBOOKS="$(NB_BESIDE)" NBVAL_REPORT=nbval-beside \
+	@mkdir -p $(LOGS) && rm -rf $(PORTABLE_CACHE)
+	@( rc=0; $(MAKE) nbval-lane NOTEBOOKS="$(NB_BESIDE)" NBVAL_REPORT=nbval-beside \
 	      > $(LOGS)/nbval-beside.log 2>&1 || rc=$$?; echo $$rc > $(LOGS)/nbval-beside.rc ) & \
 	rest=0; \
-	( $(MAKE) unit && $(MAKE) nbval NOTEBOOKS="$(filter-out $(NB_BESIDE),$(NOTEBOOKS))" \
-	      NBVAL_REPORT=nbval-rest ) > $(LOGS)/unit-and-nbval.log 2>&1 || rest=$$?; \
+	( $(MAKE) unit && $(MAKE) nbval-lane NOTEBOOKS="$(REST)" NBVAL_REPORT=nbval-rest ) \
+	      > $(LOGS)/unit-and-nbval.log 2>&1 || rest=$$?; \
 	wait || true; beside=$$(cat $(LOGS)/nbval-beside.rc); \
 	echo "--- unit tests, then nbval on every notebook but $(NB_BESIDE) (exit $$rest) ---"; \
 	cat $(LOGS)/unit-and-nbval.log; \
@@ -172,10 +201,18 @@ unit-and-nbval: $(STAMP)
 	cat $(LOGS)/nbval-beside.log; \
 	test "$$rest" = 0 && test "$$beside" = 0
 
+# One lane's nbval: its portable notebooks first, then the others.
+LANE_PORTABLE = $(filter $(PORTABLE_NOTEBOOKS),$(NOTEBOOKS))
+LANE_NATIVE = $(filter-out $(PORTABLE_NOTEBOOKS),$(NOTEBOOKS))
+nbval-lane: $(STAMP)
+	$(if $(LANE_PORTABLE),$(MAKE) nbval-portable NOTEBOOKS="$(LANE_PORTABLE)" \
+	    NBVAL_REPORT=$(NBVAL_REPORT)-portable,@true)
+	$(if $(LANE_NATIVE),$(MAKE) nbval NOTEBOOKS="$(LANE_NATIVE)" NBVAL_REPORT=$(NBVAL_REPORT),@true)
+
 # --- cleaning ----------------------------------------------------------------
 
 clean:
-	rm -rf $(BOOK)/_build $(BOOK)/_offline $(REPORTS) .pytest_cache .ruff_cache
+	rm -rf $(BOOK)/_build $(BOOK)/_offline $(REPORTS) $(PORTABLE_CACHE) .pytest_cache .ruff_cache
 
 distclean: clean
 	rm -rf $(VENV) $(BOOK)/node_modules build/stamps
