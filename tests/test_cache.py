@@ -172,3 +172,30 @@ def test_two_processes_asking_for_one_key_compute_it_once(tmp_path):
         w.join()
     assert sorted(computed for computed, _ in results) == [False, True]
     assert results[0][1] == results[1][1]
+
+
+# Wall-clock fields of the CLI's JSON: measured, so they differ from run to run.
+TIMINGS = {"solve_ms_median", "solve_ms_p95", "solve_ms_max", "planner_build_s", "compute_s",
+           "realtime_factor", "wall_s"}
+
+
+def _lap_json(capsys, track_csv: Path) -> dict:
+    import json
+
+    from racing_lib.cli import main
+
+    status = main(["lap", "--track", str(track_csv), "--raceline", "mincurv", "--json"])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    return {k: v for k, v in json.loads(out).items() if k not in TIMINGS}
+
+
+@pytest.mark.slow
+def test_a_lap_gives_the_same_json_on_an_empty_cache_and_on_a_warm_one(
+        capsys, empty_cache, tmp_path):
+    track_csv = tmp_path / "oval.csv"
+    oval().to_csv(track_csv)
+    cold = _lap_json(capsys, track_csv)
+    assert len(_entries(empty_cache)) == 1
+    warm = _lap_json(capsys, track_csv)
+    assert cold == warm
