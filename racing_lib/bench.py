@@ -44,7 +44,7 @@ from racing_lib.nmpc import NMPCOptions
 from racing_lib.params import av21
 from racing_lib.raceline import optimise
 from racing_lib.simulation import OpponentSpec, race
-from racing_lib.track import load
+from racing_lib.track import Track, load
 
 # IPOPT's "acceptable" test passed once instead of 3 times in a row, with looser
 # tolerances (defaults of the planner: 1e-2, 3 iterations; IPOPT's 1e-2 for
@@ -72,14 +72,14 @@ REFERENCE = "tuned"  # the lap the others are compared with
 MISSING: dict[str, str] = {}
 
 
-def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
+def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "road",
         max_time: float | None = None, progress: bool = False,
         per_step: bool = False) -> dict[str, Any]:
     """Run each configuration on the scenario; the ``racing-lib bench`` record.
 
     Args:
         configs: names of :data:`CONFIGS`, run one after the other.
-        track_name: the track (a built-in name or a CSV file).
+        track_name: the track (a built-in name, a CSV file or a loaded :class:`Track`).
         max_time: simulated time limit [s] (None: until the lap is done).
         progress: show a progress bar per configuration.
         per_step: also record every step's solve time [ms] and status, in order
@@ -89,7 +89,7 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str = "road",
     if unknown:
         raise ValueError(f"unknown configuration(s) {unknown}; known: {list(CONFIGS)}")
     car = av21()
-    track = load(track_name)
+    track = track_name if isinstance(track_name, Track) else load(track_name)
     line = optimise(track, car)
     results: dict[str, Any] = {}
     for name in configs:

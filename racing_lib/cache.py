@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib.errors import InputError
+
 log = logging.getLogger(__name__)
 
 #: Entry layout version: bump when the stored arrays or their meaning change.
@@ -54,7 +56,7 @@ __all__ = ["FORMAT", "KEY_RESOLUTION_M", "CacheError", "cache_dir", "check_writa
            "load", "locked", "store", "versions"]
 
 
-class CacheError(ValueError):
+class CacheError(InputError):
     """The cache folder cannot be used (not a folder, not writable); names the path."""
 
 

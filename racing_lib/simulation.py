@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from racing_lib.drafting import drag_factor
+from racing_lib.errors import InputError
 from racing_lib.nmpc import NMPCOptions, Opponent, Planner, predict_along
 from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
 from racing_lib.params import DraftingParams, VehicleParams
@@ -278,6 +279,70 @@ class OpponentSpec:
     car: VehicleParams | None = None
 
 
+GRID_CLEARANCE = 3.0
+"""Least bumper-to-bumper distance between cars one behind the other on the start grid
+[m]: the opponents' driver keeps 3 m (``TrackingGains.min_gap``)."""
+
+GRID_LAP_MARGIN = 50.0
+"""Road kept free between the front-most opponent's nose and the ego car's tail, one lap
+on [m]: about a second at racing speed. Without it the front-most opponent, which the race
+ranks ahead of everyone, would start just behind the ego car."""
+
+
+class GridError(InputError):
+    """The cars of a race do not fit on the lap; the message gives the numbers."""
+
+
+def check_grid(opponents: list[OpponentSpec], lap_length: float, car: VehicleParams,
+               clearance: float = GRID_CLEARANCE, margin: float = GRID_LAP_MARGIN) -> None:
+    """Refuse a start grid that does not fit on the lap, before any work is done.
+
+    The rule: each opponent starts ahead of the ego car by its ``gap`` (centre to centre
+    along the raceline [m]). Sorted by gap, every car must start at least half the sum of
+    its and the car behind's lengths plus ``clearance`` [m] ahead of it, and the
+    front-most opponent's nose must stay ``margin`` [m] short of the ego car's tail one
+    lap on: ``max(gap) + (its length + the ego car's) / 2 + margin <= lap_length``. So
+    the sum of the gaps between consecutive cars, the car lengths and the margin fit in
+    the lap. Gaps beyond a lap would put an opponent a lap ahead, and overlapping cars
+    would collide at once; the race's positions would mean nothing.
+
+    Args:
+        opponents: the opponents (any order).
+        lap_length: length of the lap the gaps are measured along [m].
+        car: the ego car (and the opponents' car where their ``car`` is None).
+        clearance: least bumper-to-bumper distance on the grid [m].
+        margin: road kept free ahead of the front-most opponent, before the ego car [m].
+
+    Raises:
+        GridError: naming the cars, their gaps and the lengths needed.
+    """
+    gaps = [float(spec.gap) for spec in opponents]
+    bad = next((i for i, g in enumerate(gaps) if not np.isfinite(g)), None)
+    if bad is not None:
+        raise GridError(f"race: opponent {bad + 1}'s gap must be a finite number of metres, "
+                        f"got {opponents[bad].gap!r}")
+    order = sorted(range(len(gaps)), key=gaps.__getitem__)
+    lengths = [(spec.car or car).length for spec in opponents]
+    behind, behind_gap, behind_length = "the ego car", 0.0, car.length
+    for i in order:
+        need = 0.5 * (behind_length + lengths[i]) + clearance
+        if gaps[i] - behind_gap < need:
+            raise GridError(
+                f"race: opponent {i + 1} starts {gaps[i]:g} m ahead, {gaps[i] - behind_gap:.1f}"
+                f" m ahead of {behind}; cars {behind_length:g} and {lengths[i]:g} m long "
+                f"need {need:.1f} m centre to centre ({clearance:g} m between bumpers)")
+        behind, behind_gap, behind_length = f"opponent {i + 1}", gaps[i], lengths[i]
+    if order:
+        front = order[-1]
+        need = gaps[front] + 0.5 * (lengths[front] + car.length) + margin
+        if need > lap_length:
+            raise GridError(
+                f"race: the start grid does not fit on the {lap_length:.1f} m lap: "
+                f"opponent {front + 1} starts {gaps[front]:.1f} m ahead, and with the car "
+                f"lengths and {margin:g} m kept free before the ego car the grid needs "
+                f"{need:.1f} m; use fewer opponents, smaller gaps or a longer track")
+
+
 def tow_factor(follower: np.ndarray, leaders: list[np.ndarray], length: float,
                drafting: DraftingParams) -> float:
     """alpha_cd of a car from the cars around it: the strongest tow of any car ahead.
@@ -421,7 +486,12 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     ``safety``: check every plan before it is applied (:mod:`racing_lib.safety`, off by
     default); the check's time is in the solve times, and the steps on which the car
     braked instead are ``log.extra["brake_steps"]``.
+
+    Raises:
+        GridError: the cars do not fit on the lap (:func:`check_grid`), before any work.
     """
+    # Gaps are along the raceline; a corner-cutting line is shorter than the centreline.
+    check_grid(opponents, min(line.length, track.length), car)
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
     ego_fraction = options.speed_margin if start_speed is None else start_speed

@@ -19,12 +19,16 @@ Conventions (SI units throughout):
 Tracks come from :func:`load` (built-in names ``"ims"`` and ``"road"`` or a CSV file),
 :func:`load_csv` (the racetrack-database format ``x_m,y_m,w_tr_right_m,w_tr_left_m``) or
 :meth:`Track.from_centreline`. Every bad input raises :class:`TrackError` with a
-one-line message naming the problem.
+one-line message naming the problem, among them a track longer than :data:`MAX_LENGTH_KM`
+or of more than :data:`MAX_POINTS` points (keywords ``max_length_km`` and ``max_points``
+raise the limits).
 """
 
 from __future__ import annotations
 
 import math
+import re
+import stat
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache, cached_property
@@ -36,8 +40,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
+from racing_lib.errors import InputError
+
 __all__ = [
     "CSV_COLUMNS",
+    "MAX_LENGTH_KM",
+    "MAX_POINTS",
     "Track",
     "TrackError",
     "TrackPoint",
@@ -57,6 +65,19 @@ MIN_INPUT_POINTS = 4
 MIN_SAMPLES = 32
 """Fewest samples of a resampled track, whatever the requested spacing."""
 
+MAX_LENGTH_KM = 30.0
+"""Longest track accepted by default [km]: the longest circuits raced are about 25 km (the
+Nurburgring's combined layout). The raceline's solve grows with the length: a 50 km track
+ran for over 240 s and 1.4 GB before it was stopped. Pass ``max_length_km`` to go further."""
+
+MAX_POINTS = 100_000
+"""Most centreline points (CSV rows) and resampled samples accepted by default: 30 km at
+0.3 m. Pass ``max_points`` to go further; a CSV file may hold up to 256 bytes per point
+(plus 64 KiB) before it is refused unread."""
+
+_BYTES_PER_POINT = 256  # a row is ~40 bytes: room for comments in a real file
+_BYTES_SPARE = 64 * 1024  # a long comment block on a small track
+
 _SPACING_TOLERANCE = 1e-3  # resampled spacing even to 0.1 %
 _COINCIDENT = 1e-6  # points closer than this fraction of the perimeter coincide
 _GAUSS_T, _GAUSS_W = np.polynomial.legendre.leggauss(5)
@@ -64,8 +85,11 @@ _GAUSS_T = 0.5 * (_GAUSS_T + 1.0)  # nodes on [0, 1]
 _GAUSS_W = 0.5 * _GAUSS_W
 
 
-class TrackError(ValueError):
-    """A track could not be built or read; the message is one line naming the problem."""
+class TrackError(InputError):
+    """A track could not be built or read; the message is one line naming the problem.
+
+    An :class:`~racing_lib.errors.InputError`, so a :class:`ValueError` too.
+    """
 
 
 class TrackPoint(NamedTuple):
@@ -106,6 +130,53 @@ class _Source:
 
     def error(self, message: str) -> TrackError:
         return TrackError(f"{self.prefix}{message}")
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """How big a track may be, so that a huge input is refused before any long work.
+
+    Attributes:
+        max_length_km: longest closed centreline [km].
+        max_points: most input points (CSV rows) and most resampled samples [-].
+    """
+
+    max_length_km: float = MAX_LENGTH_KM
+    max_points: int = MAX_POINTS
+
+    def __post_init__(self) -> None:
+        km, points = self.max_length_km, self.max_points
+        real = isinstance(km, (int, float, np.integer, np.floating)) and not isinstance(km, bool)
+        if not (real and math.isfinite(km) and km > 0):
+            raise TrackError(f"max_length_km: expected a finite number of km > 0, got {km!r}")
+        if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or (
+            points < MIN_INPUT_POINTS
+        ):
+            raise TrackError(
+                f"max_points: expected a whole number >= {MIN_INPUT_POINTS}, got {points!r}"
+            )
+
+    @property
+    def max_bytes(self) -> int:
+        """Largest CSV file read [bytes]."""
+        return _BYTES_SPARE + _BYTES_PER_POINT * int(self.max_points)
+
+    def check_points(self, count: int, what: str, source: _Source) -> None:
+        """Refuse more than ``max_points`` of ``what`` (e.g. "centreline points")."""
+        if count > self.max_points:
+            raise source.error(
+                f"too many points: {count} {what}, more than max_points = {self.max_points}; "
+                f"pass a larger max_points (racing-lib: --max-track-points) to use them"
+            )
+
+    def check_length(self, length: float, source: _Source) -> None:
+        """Refuse a centreline longer than ``max_length_km`` (``length`` in metres)."""
+        if length > 1e3 * self.max_length_km:
+            raise source.error(
+                f"track too long: {length / 1e3:.3g} km, longer than max_length_km = "
+                f"{self.max_length_km:g} km; pass a larger max_length_km (racing-lib: "
+                f"--max-track-km) to use it"
+            )
 
 
 # ---------------------------------------------------------------------------------------
@@ -408,6 +479,9 @@ class Track:
         w_left: ArrayLike,
         name: str = "custom",
         spacing: float = 5.0,
+        *,
+        max_length_km: float = MAX_LENGTH_KM,
+        max_points: int = MAX_POINTS,
     ) -> Track:
         """Build a track from the points of a closed centreline polygon and its widths.
 
@@ -421,13 +495,16 @@ class Track:
             name: label of the track.
             spacing: wanted distance between samples [m]; the track gets
                 ``max(round(length / spacing), MIN_SAMPLES)`` samples.
+            max_length_km: longest centreline accepted [km] (:data:`MAX_LENGTH_KM`).
+            max_points: most input points and most samples accepted (:data:`MAX_POINTS`).
 
         Raises:
             TrackError: non-finite values, widths <= 0, fewer than 4 distinct points,
                 repeated consecutive points, an open polyline (first and last points far
-                apart), or boundaries that cross.
+                apart), boundaries that cross, or a track over the size limits.
         """
-        return _build(x, y, w_right, w_left, name=name, spacing=spacing, source=_Source())
+        return _build(x, y, w_right, w_left, name=name, spacing=spacing, source=_Source(),
+                      limits=_Limits(max_length_km, max_points))
 
 
 # ---------------------------------------------------------------------------------------
@@ -538,8 +615,13 @@ def _build(
     name: str,
     spacing: float,
     source: _Source,
+    limits: _Limits,
 ) -> Track:
-    """Validate a closed centreline polygon, fit, resample evenly and check the boundaries."""
+    """Validate a closed centreline polygon, fit, resample evenly and check the boundaries.
+
+    The size limits are checked on the polygon before the spline is fitted (a huge track
+    would otherwise allocate samples without bound) and again on the fitted length.
+    """
     try:
         step = float(spacing)
     except (TypeError, ValueError):
@@ -547,6 +629,7 @@ def _build(
     if not (math.isfinite(step) and step > 0):
         raise source.error(f"spacing: expected a finite number of metres > 0, got {spacing!r}")
     px, py, wr, wl = _as_vectors(x, y, w_right, w_left, source)
+    limits.check_points(px.size, "centreline points", source)
     rows = np.arange(px.size)  # input row of each point kept
 
     def segment_lengths() -> FloatArray:
@@ -563,6 +646,8 @@ def _build(
         )
     seg = segment_lengths()
     perimeter = float(seg.sum())
+    limits.check_length(perimeter, source)
+    limits.check_points(round(perimeter / step), f"samples at {step:g} m spacing", source)
     i = _first(seg <= _COINCIDENT * perimeter)
     if i is not None:
         j = (i + 1) % px.size
@@ -598,6 +683,7 @@ def _build(
         t = np.interp(np.arange(n) * (length / n), along, np.append(t, t_knots[-1]))
     w_right_s = np.interp(t, t_knots, np.append(wr, wr[0]))
     w_left_s = np.interp(t, t_knots, np.append(wl, wl[0]))
+    limits.check_length(length, source)  # the spline is a little longer than the polygon
     track = Track(name, points[:, 0], points[:, 1], w_right_s, w_left_s, length)
 
     def near(k: int) -> str:
@@ -684,72 +770,225 @@ def _boundary_crossing(
 # CSV files.
 
 
-def load_csv(path: str | Path, name: str | None = None, spacing: float = 5.0) -> Track:
-    """Read a track in the racetrack-database CSV format.
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""A number as the CSV format writes it: ASCII digits, an optional point and exponent."""
 
-    Lines starting with ``#`` (such as ``# x_m,y_m,w_tr_right_m,w_tr_left_m``) and blank
-    lines are skipped; an uncommented first line naming the columns is accepted too. Every
-    other line is ``x_m,y_m,w_tr_right_m,w_tr_left_m`` in metres: the centreline point and
-    the distances to the right and left boundaries. The loop closes implicitly (the last
-    row connects to the first); repeating the first row at the end is allowed.
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""A column name in a header."""
 
-    Args:
-        path: the CSV file.
-        name: label of the track; the file name without extension by default.
-        spacing: sample spacing of the resampled track [m] (see :meth:`Track.from_centreline`).
+_BLANKS = " \t\r"  # stripped around lines and fields; other (non-ASCII) spaces are not
+
+# Control characters other than tab, line feed and carriage return: a binary file.
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
+
+_FILE_KINDS: tuple[tuple[Callable[[int], bool], str], ...] = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a named pipe"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _read_text(p: Path, label: str, limits: _Limits) -> str:
+    """The text of a regular file of at most ``limits.max_bytes``, UTF-8, not binary.
+
+    The file's kind and size are checked before it is opened: reading ``/dev/zero`` or a
+    named pipe would never end, and a huge file would fill the memory.
+    """
+    try:
+        info = p.stat()
+    except FileNotFoundError:
+        raise TrackError(f"{label}: no such file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL character in the path
+        reason = getattr(exc, "strerror", None) or exc
+        raise TrackError(f"{label}: cannot read the file ({reason})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise TrackError(f"{label}: is a directory, expected a CSV file")
+    if not stat.S_ISREG(info.st_mode):
+        kind = next((k for test, k in _FILE_KINDS if test(info.st_mode)), "a special file")
+        raise TrackError(f"{label}: not a regular file ({kind}), expected a CSV file")
+
+    def check_size(size: int) -> None:
+        if size > limits.max_bytes:
+            raise TrackError(
+                f"{label}: the file has more than {limits.max_bytes} bytes, the most a track "
+                f"of max_points = {limits.max_points} points may take; pass a larger "
+                f"max_points (racing-lib: --max-track-points) to read it"
+            )
+
+    check_size(info.st_size)
+    try:
+        with p.open("rb") as file:
+            data = file.read(limits.max_bytes + 1)  # bounded: the size may have lied
+    except OSError as exc:
+        raise TrackError(f"{label}: cannot read the file ({exc.strerror or exc})") from None
+    check_size(len(data))
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise TrackError(
+            f"{label}: not a UTF-8 text file (byte {exc.start}), expected a CSV file"
+        ) from None
+    bad = _CONTROL.search(text)
+    if bad is not None:
+        line = text.count("\n", 0, bad.start()) + 1
+        raise TrackError(
+            f"{label}: line {line}: binary content (control character "
+            f"U+{ord(bad.group()):04X}), expected a CSV text file"
+        )
+    return text
+
+
+def _number(field: str) -> float:
+    """The value of one CSV field [m].
 
     Raises:
-        TrackError: naming the file, the 1-based line number and the column: missing or
-            unreadable file, no data rows, a row without 4 fields, a value that is not a
-            finite number, a width <= 0, fewer than 4 points, repeated consecutive points,
-            a centreline that is not closed, boundaries that cross.
+        ValueError: with what was expected and what was found (a message's tail). Only
+            ASCII numbers are read: Python's ``float`` would also take full-width or other
+            Unicode digits, underscores, ``nan`` and ``inf``.
     """
-    label = str(path)
-    p = Path(path)
-    if not p.exists():
-        raise TrackError(f"{label}: no such file")
-    if p.is_dir():
-        raise TrackError(f"{label}: is a directory, expected a CSV file")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise TrackError(f"{label}: not a UTF-8 text file, expected a CSV file") from None
-    except OSError as exc:
-        raise TrackError(f"{label}: cannot read the file ({exc.strerror})") from None
+    if not field.isascii():
+        char = next(c for c in field if not c.isascii())
+        raise ValueError(
+            f"expected a finite number in ASCII digits (0-9), got {field!r} (non-ASCII "
+            f"character {char!r}, U+{ord(char):04X})"
+        )
+    value = float(field) if _NUMBER.fullmatch(field) else math.nan
+    if not math.isfinite(value):  # also an overflow such as 1e999
+        raise ValueError(f"expected a finite number, got {field!r}")
+    return value
 
-    columns = ",".join(CSV_COLUMNS)
+
+def _reads_as_number(field: str) -> bool:
+    """Whether Python reads ``field`` as a number (then a line holding it is data)."""
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
+
+
+def _header(line: str) -> list[str] | None:
+    """The column names if ``line`` (stripped, before any data row) is a header, else None.
+
+    An uncommented line is a header when none of its fields reads as a number. A ``#``
+    line is a header when it is a comma-separated list of at least two names (letters,
+    digits, underscores) of which one is a known column, such as
+    ``# x_m,y_m,w_tr_right_m,w_tr_left_m``; any other ``#`` line is a comment.
+    """
+    commented = line.startswith("#")
+    fields = [f.strip(_BLANKS) for f in (line[1:] if commented else line).split(",")]
+    if not commented:
+        return None if any(_reads_as_number(f) for f in fields) else fields
+    names = len(fields) >= 2 and all(_NAME.fullmatch(f) for f in fields)
+    return fields if names and any(f.lower() in CSV_COLUMNS for f in fields) else None
+
+
+def _column_order(fields: list[str], where: str) -> tuple[str, ...]:
+    """The header's column names (lower case, file order); refuses unknown, repeated or
+    missing names. ``where`` starts the message, e.g. ``"track.csv: line 1"``."""
+    names = tuple(f.lower() for f in fields)
+    expected = f"expected the columns {','.join(CSV_COLUMNS)} in any order"
+    for field, lower in zip(fields, names, strict=True):
+        if lower not in CSV_COLUMNS:
+            raise TrackError(f"{where}: unknown column {field!r} in the header; {expected}")
+        if names.count(lower) > 1:
+            raise TrackError(f"{where}: column {field!r} appears twice in the header")
+    missing = [c for c in CSV_COLUMNS if c not in names]
+    if missing:
+        raise TrackError(f"{where}: the header lacks {','.join(missing)}; {expected}")
+    return names
+
+
+def _data_row(line: str, where: str, names: tuple[str, ...]) -> list[float]:
+    """One data line's values in the order of :data:`CSV_COLUMNS` [m]; ``names`` are the
+    columns in file order."""
+    fields = [f.strip(_BLANKS) for f in line.split(",")]
+    if len(fields) != len(names):
+        raise TrackError(
+            f"{where}: expected {len(names)} comma-separated fields ({','.join(names)}), "
+            f"got {len(fields)}"
+        )
+    values: dict[str, float] = {}
+    for column, field in zip(names, fields, strict=True):
+        try:
+            values[column] = _number(field)
+        except ValueError as exc:
+            raise TrackError(f"{where}, column {column}: {exc}") from None
+    return [values[c] for c in CSV_COLUMNS]
+
+
+def _parse(text: str, label: str, limits: _Limits) -> tuple[FloatArray, list[int]]:
+    """The data rows of a CSV text, columns in the order of :data:`CSV_COLUMNS` [m], and
+    the 1-based line number of each. Without a header the columns are in that order."""
+    names, header_line = CSV_COLUMNS, 0
     values: list[list[float]] = []
     line_numbers: list[int] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
+    for number, raw in enumerate(text.split("\n"), start=1):
+        line = raw.strip(_BLANKS)
+        if not line:
             continue
-        fields = [f.strip() for f in line.split(",")]
-        if not values and [f.lower() for f in fields] == list(CSV_COLUMNS):
-            continue  # an uncommented header
-        if len(fields) != len(CSV_COLUMNS):
-            raise TrackError(
-                f"{label}: line {number}: expected {len(CSV_COLUMNS)} comma-separated fields "
-                f"({columns}), got {len(fields)}"
-            )
-        row = []
-        for column, field in zip(CSV_COLUMNS, fields, strict=True):
-            try:
-                value = float(field)
-            except ValueError:
-                value = math.nan
-            if not math.isfinite(value):
+        fields = None if values else _header(line)
+        if fields is not None:
+            found = _column_order(fields, f"{label}: line {number}")
+            if header_line and found != names:
                 raise TrackError(
-                    f"{label}: line {number}, column {column}: expected a finite number, "
-                    f"got {field!r}"
+                    f"{label}: line {number}: header {','.join(found)} differs from the "
+                    f"header on line {header_line} ({','.join(names)})"
                 )
-            row.append(value)
-        values.append(row)
+            names, header_line = found, number
+            continue
+        if line.startswith("#"):
+            continue
+        values.append(_data_row(line, f"{label}: line {number}", names))
         line_numbers.append(number)
+        if len(values) > limits.max_points:  # stop reading: the rest is not needed
+            limits.check_points(len(values), f"data rows (line {number})",
+                                _Source(prefix=f"{label}: "))
     if not values:
-        raise TrackError(f"{label}: no data rows, expected lines of {columns}")
+        raise TrackError(f"{label}: no data rows, expected lines of {','.join(names)}")
+    return np.array(values), line_numbers
 
-    data = np.array(values)
+
+def load_csv(
+    path: str | Path,
+    name: str | None = None,
+    spacing: float = 5.0,
+    *,
+    max_length_km: float = MAX_LENGTH_KM,
+    max_points: int = MAX_POINTS,
+) -> Track:
+    """Read a track in the racetrack-database CSV format.
+
+    Every data line holds the centreline point and the distances to the right and left
+    boundaries in metres, ``x_m,y_m,w_tr_right_m,w_tr_left_m``, as ASCII numbers. A header
+    naming these columns (commented, ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` as in the
+    racetrack database, or not) may list them in any order: the columns are read by
+    name. A header naming any other column is refused. Without a header the columns are
+    in the order above. Other ``#`` lines and blank lines are skipped. The loop closes
+    implicitly (the last row connects to the first); repeating the first row at the end
+    is allowed.
+
+    Args:
+        path: the CSV file: a regular file of at most 256 bytes per ``max_points`` (plus
+            64 KiB), UTF-8 text.
+        name: label of the track; the file name without extension by default.
+        spacing: sample spacing of the resampled track [m] (see :meth:`Track.from_centreline`).
+        max_length_km: longest centreline accepted [km] (:data:`MAX_LENGTH_KM`).
+        max_points: most data rows and resampled samples accepted (:data:`MAX_POINTS`).
+
+    Raises:
+        TrackError: naming the file, the 1-based line number and the column: missing,
+            unreadable, not a regular file, too large or binary file; a header with an
+            unknown, repeated or missing column; no data rows; a row without 4 fields; a
+            value that is not a finite ASCII number; a width <= 0; fewer than 4 points;
+            repeated consecutive points; a centreline that is not closed; boundaries that
+            cross; more than ``max_points`` rows or a track over ``max_length_km``.
+    """
+    limits = _Limits(max_length_km, max_points)
+    label = str(path)
+    p = Path(path)
+    data, line_numbers = _parse(_read_text(p, label, limits), label, limits)
     source = _Source(
         prefix=f"{label}: ", row=lambda i: f"line {line_numbers[i]}", columns=CSV_COLUMNS
     )
@@ -761,6 +1000,7 @@ def load_csv(path: str | Path, name: str | None = None, spacing: float = 5.0) ->
         name=p.stem if name is None else name,
         spacing=spacing,
         source=source,
+        limits=limits,
     )
 
 
@@ -989,7 +1229,12 @@ def builtin_tracks() -> tuple[str, ...]:
     return tuple(_BUILTINS)
 
 
-def load(name_or_path: str | Path) -> Track:
+def load(
+    name_or_path: str | Path,
+    *,
+    max_length_km: float = MAX_LENGTH_KM,
+    max_points: int = MAX_POINTS,
+) -> Track:
     """A built-in track by name (``"ims"``, ``"road"``; any case) or a CSV file by path.
 
     Built-in tracks are built once and cached; :class:`Track` is immutable, so sharing
@@ -997,15 +1242,26 @@ def load(name_or_path: str | Path) -> Track:
     built-in name wins over a file of the same name in the working directory (pass a
     :class:`~pathlib.Path` or ``./ims`` to read the file).
 
+    Args:
+        name_or_path: a built-in name or the path of a CSV file.
+        max_length_km: longest track accepted [km] (:data:`MAX_LENGTH_KM`), built-in or not.
+        max_points: most CSV rows and samples accepted (:data:`MAX_POINTS`).
+
     Raises:
-        TrackError: neither a built-in name nor an existing file, or a bad file.
+        TrackError: neither a built-in name nor an existing file, a bad file, or a track
+            over the size limits.
     """
+    limits = _Limits(max_length_km, max_points)
     key = str(name_or_path).strip().lower()
     if isinstance(name_or_path, str) and key in _BUILTINS:
-        return _BUILTINS[key]()
+        track = _BUILTINS[key]()
+        source = _Source(prefix=f"{track.name}: ")
+        limits.check_length(track.length, source)
+        limits.check_points(len(track), "samples", source)
+        return track
     if isinstance(name_or_path, str) and not Path(name_or_path).exists():
         raise TrackError(
             f"no built-in track or file named {str(name_or_path)!r}; built-in tracks: "
             + ", ".join(builtin_tracks())
         )
-    return load_csv(name_or_path)
+    return load_csv(name_or_path, max_length_km=max_length_km, max_points=max_points)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import re
 import time
 from pathlib import Path
 
@@ -484,3 +486,163 @@ def test_from_centreline_errors_name_the_index() -> None:
         TrackError, match=r"index 3: point \(10, 10\) repeats index 2 \(zero-length segment\)"
     ):
         Track.from_centreline([0.0, 10, 10, 10, 0], [0.0, 0, 10, 10, 10], np.ones(5), np.ones(5))
+
+
+# --- input read as meant (issue 21): header by name, ASCII numbers, file kinds, size ----
+
+
+def asymmetric_rows(order: tuple[int, ...]) -> list[str]:
+    """The circle of circle_rows() with 3 m right and 7 m left, columns in ``order``
+    (indices into x, y, w_right, w_left)."""
+    phi = np.linspace(0.0, 2 * np.pi, 40, endpoint=False)
+    rows = [(100 * math.cos(p), 100 * math.sin(p), 3.0, 7.0) for p in phi]
+    return [",".join(f"{r[i]:.6f}" for i in order) for r in rows]
+
+
+@pytest.mark.parametrize("commented", [True, False])
+def test_a_reordered_header_is_read_by_name(tmp_path: Path, commented: bool) -> None:
+    """Columns listed in another order are read by name: the same track, not a mirror."""
+    plain = load_csv(write_csv(tmp_path, asymmetric_rows((0, 1, 2, 3))))
+    header = ("# " if commented else "") + "y_m,x_m,w_tr_left_m,w_tr_right_m"
+    path = tmp_path / "reordered.csv"
+    path.write_text("\n".join([header, *asymmetric_rows((1, 0, 3, 2))]) + "\n")
+    again = load_csv(path)
+    assert again.direction == plain.direction == "counter-clockwise"
+    np.testing.assert_allclose(again.x, plain.x)
+    np.testing.assert_allclose(again.y, plain.y)
+    np.testing.assert_allclose(again.w_left, 7.0)
+    np.testing.assert_allclose(again.w_right, 3.0)
+
+
+def test_without_a_header_the_columns_are_in_the_fixed_order(tmp_path: Path) -> None:
+    """No header (or a prose comment only): x_m, y_m, w_tr_right_m, w_tr_left_m."""
+    path = write_csv(tmp_path, asymmetric_rows((0, 1, 2, 3)), header="# made by hand, 2024")
+    track = load_csv(path)
+    np.testing.assert_allclose(track.w_right, 3.0)
+    np.testing.assert_allclose(track.w_left, 7.0)
+
+
+BAD_HEADERS = {
+    "unknown commented": ("# x_m,y_m,w_right,w_left",
+                          ["line 1", "unknown column 'w_right'", "x_m,y_m,w_tr_right_m"]),
+    "unknown uncommented": ("x,y,right,left", ["line 1", "unknown column 'x'"]),
+    "extra column": ("x_m,y_m,w_tr_right_m,w_tr_left_m,z_m", ["unknown column 'z_m'"]),
+    "repeated": ("x_m,y_m,x_m,w_tr_left_m", ["line 1", "column 'x_m' appears twice"]),
+    "missing": ("x_m,y_m,w_tr_left_m", ["line 1", "header lacks w_tr_right_m"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_HEADERS))
+def test_a_header_naming_unknown_columns_is_refused(tmp_path: Path, case: str) -> None:
+    """A header must name exactly the four columns: one line naming the odd one."""
+    header, expected = BAD_HEADERS[case]
+    path = write_csv(tmp_path, circle_rows(), header=header)
+    with pytest.raises(TrackError) as info:
+        load_csv(path)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(str(path))
+    for part in expected:
+        assert part in message
+
+
+def test_two_headers_that_disagree_are_refused(tmp_path: Path) -> None:
+    path = write_csv(tmp_path, ["y_m,x_m,w_tr_right_m,w_tr_left_m", *circle_rows()])
+    with pytest.raises(TrackError, match="line 2: header y_m,x_m.* differs from the header "
+                                         "on line 1"):
+        load_csv(path)
+
+
+@pytest.mark.parametrize(
+    ("field", "char"),
+    [("１２.5", "U+FF11"), ("١٢", "U+0661"), ("1²", "U+00B2"), ("12\u00a0", "U+00A0")],
+)
+def test_non_ascii_numerals_are_refused_naming_row_and_column(
+    tmp_path: Path, field: str, char: str
+) -> None:
+    """Python's float() reads full-width and Arabic-Indic digits; the loader does not."""
+    rows = replace_row(circle_rows(), 3, f"100.0,{field},5.0,5.0")
+    with pytest.raises(TrackError) as info:
+        load_csv(write_csv(tmp_path, rows))
+    message = str(info.value)
+    assert "line 5, column y_m: expected a finite number in ASCII digits" in message
+    assert char in message
+
+
+@pytest.mark.parametrize("field", ["1_000", "0x10", "infinity", "1e999", "+-1"])
+def test_numbers_float_would_take_are_refused(tmp_path: Path, field: str) -> None:
+    rows = replace_row(circle_rows(), 0, f"{field},0.0,5.0,5.0")
+    with pytest.raises(TrackError, match=f"line 2, column x_m: expected a finite number, "
+                                         f"got '{re.escape(field)}'"):
+        load_csv(write_csv(tmp_path, rows))
+
+
+def test_a_character_device_is_refused_unread() -> None:
+    """/dev/zero would be read for ever (a MemoryError); it is refused by its kind."""
+    with pytest.raises(TrackError, match=r"^/dev/zero: not a regular file \(a character "
+                                         r"device\)"):
+        load("/dev/zero")
+
+
+def test_a_named_pipe_is_refused_without_blocking(tmp_path: Path) -> None:
+    pipe = tmp_path / "pipe.csv"
+    os.mkfifo(pipe)
+    with pytest.raises(TrackError, match=r"not a regular file \(a named pipe\)"):
+        load(pipe)
+
+
+def test_a_huge_file_is_refused_before_it_is_read(tmp_path: Path) -> None:
+    """The size is checked before reading: a sparse file past the bound costs nothing."""
+    path = tmp_path / "huge.csv"
+    with path.open("wb") as file:
+        file.truncate(64 * 1024 + 256 * 1000 + 1)
+    with pytest.raises(TrackError, match="more than 321536 bytes.*max_points = 1000"):
+        load_csv(path, max_points=1000)
+
+
+@pytest.mark.parametrize("content", [b"0,0,5,5\n\x00\x00\x00\n", b"1,2,3,4\x07\n"])
+def test_binary_content_is_refused_naming_the_line(tmp_path: Path, content: bytes) -> None:
+    path = tmp_path / "bin.csv"
+    path.write_bytes(content)
+    with pytest.raises(TrackError, match=r"line [12]: binary content \(control character"):
+        load_csv(path)
+
+
+def big_circle(tmp_path: Path, length_km: float, n: int = 400) -> Path:
+    """A CSV file of a circle ``length_km`` long with ``n`` points."""
+    radius = 1e3 * length_km / (2 * math.pi)
+    phi = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    rows = [f"{radius * math.cos(p):.3f},{radius * math.sin(p):.3f},6,6" for p in phi]
+    return write_csv(tmp_path, rows)
+
+
+def test_a_track_over_the_length_limit_is_refused_unless_raised(tmp_path: Path) -> None:
+    """50 km is refused (the raceline's solve would run for minutes and GBs) before the
+    spline is fitted; max_length_km raises the limit."""
+    path = big_circle(tmp_path, 50.0)
+    assert track_module.MAX_LENGTH_KM == 30.0
+    with pytest.raises(TrackError, match="track too long: 50 km, longer than max_length_km "
+                                         "= 30 km.*--max-track-km"):
+        load(path)
+    assert load(path, max_length_km=60).length == pytest.approx(50e3, rel=1e-3)
+    with pytest.raises(TrackError, match="track too long"):
+        load("ims", max_length_km=4.0)  # built-in tracks obey the limit too
+
+
+def test_a_track_with_too_many_points_is_refused_unless_raised(tmp_path: Path) -> None:
+    path = big_circle(tmp_path, 1.0, n=200)
+    with pytest.raises(TrackError, match=r"too many points: 101 data rows \(line 102\), more "
+                                         r"than max_points = 100.*--max-track-points"):
+        load_csv(path, max_points=100)
+    assert len(load_csv(path, max_points=200)) == 200
+    with pytest.raises(TrackError, match="samples at 0.001 m spacing, more than max_points"):
+        load_csv(path, spacing=0.001)
+
+
+@pytest.mark.parametrize(
+    ("keyword", "value"),
+    [("max_length_km", 0.0), ("max_length_km", math.inf), ("max_length_km", "30"),
+     ("max_points", 3), ("max_points", 1.5)],
+)
+def test_bad_limits_are_refused(keyword: str, value: object) -> None:
+    with pytest.raises(TrackError, match=keyword):
+        load("ims", **{keyword: value})
