@@ -362,3 +362,17 @@ def test_the_solver_chapters_check_their_key_numbers_with_tolerances(path):
     tolerances, not as text (last-bit floating-point changes move them)."""
     last = _code_cells(path)[-1].source
     assert kn.TOLERANCE_ARG in last and not last.startswith("# NBVAL_CHECK_OUTPUT")
+
+
+def test_every_tolerance_names_a_number_its_chapter_reports():
+    """A pattern of notebooks/tolerances.py that matches no stored key number is a dead
+    tolerance (a renamed key would silently become an exact check, or a loose one stay)."""
+    import fnmatch
+
+    import tolerances
+
+    for chapter, table in tolerances.BY_CHAPTER.items():
+        numbers = kn.read_notebook(NOTEBOOKS / f"{chapter}.ipynb")["numbers"]
+        for pattern, tolerance in table.items():
+            assert any(fnmatch.fnmatchcase(key, pattern) for key in numbers), (chapter, pattern)
+            assert tolerance.why, f"{chapter}: {pattern} does not say where it comes from"
