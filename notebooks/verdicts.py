@@ -62,21 +62,26 @@ MEANINGS = {
 LAP_TIME_NOISE_S = 0.1
 
 # The same re-execution moved the laps' distances by 0.5 m (C_pt, road: 4190.0 ->
-# 4190.5 m), 0.7 m (baseline, road: 4190.6 -> 4191.3 m), 0.3 m and 0.1 m (the oval). The
-# band is the largest move, 0.7 m, rounded up to a metre: four laps are few samples of
-# the noise.
-DISTANCE_NOISE_M = 1.0
+# 4190.5 m), 0.7 m (baseline, road: 4190.6 -> 4191.3 m), 0.3 m and 0.1 m (the oval).
+# Handing the closed loop the raceline at full precision instead of rounded to 1e-6 moved
+# C_pt's road lap by 1.3 m (4190.5 -> 4191.8 m); the portable floating point (another
+# BLAS kernel, maths without FMA) moved the oval's baseline by 0.4 m. The band is the
+# largest move, 1.3 m, rounded up to 1.5 m: a few laps are few samples of the noise.
+DISTANCE_NOISE_M = 1.5
 
 # Mean distances from the raceline (in turns, on straights) in the same re-execution moved
 # by at most 0.01 m, one printed step (0.05 -> 0.04, 0.03 -> 0.04, 1.28 -> 1.29 m).
 LATERAL_NOISE_M = 0.01
 
 # Failed solves (IPOPT at its iteration limit) in the same re-execution: chapter 5's laps
-# 5 -> 4, 2 -> 1, 1 -> 2, 2 -> 4; chapter 6's batch 4 -> 5.
-FAILED_SOLVE_NOISE = 2
+# 5 -> 4, 2 -> 1, 1 -> 2, 2 -> 4; chapter 6's batch 4 -> 5. The full-precision raceline
+# moved the weak baseline's lap by 3 (11 -> 8) and the portable floating point the
+# oval's baseline by 2 (2 -> 0).
+FAILED_SOLVE_NOISE = 3
 
-# Chapter 6's batch of 20 passing scenarios: its collision count moves by one when the CPU
-# changes (issue 21). Chapter 6's tolerance for it is the same.
+# Chapter 6's batch of 20 passing scenarios: its collision count moved by one under each
+# last-bit change measured (3 -> 2 with the full-precision raceline, 2 -> 3 back with the
+# portable floating point): scenario 5 either passes or touches.
 BATCH_COLLISION_NOISE = 1
 
 # Side switches of Algorithm 1 in one run are discrete decisions like a collision: one can
@@ -126,13 +131,13 @@ NOISE_BANDS = (
     NoiseBand("lap time of a flying lap (chapter 5)", LAP_TIME_NOISE_S, "s",
               "the chapter executed again on another CPU moved its laps by up to 0.09 s"),
     NoiseBand("distance of a flying lap (chapter 5)", DISTANCE_NOISE_M, "m",
-              "the same re-execution moved the distances by 0.1 to 0.7 m"),
+              "re-executions moved the distances by 0.1 to 1.3 m"),
     NoiseBand("mean distance from the raceline (chapter 5)", LATERAL_NOISE_M, "m",
               "the same re-execution moved them by at most one printed step"),
     NoiseBand("failed solves of a run (chapters 5, 6, 9)", FAILED_SOLVE_NOISE, "",
-              "the same re-execution moved them by up to 2"),
+              "re-executions moved them by up to 3"),
     NoiseBand("collisions in the passing batch (chapter 6)", BATCH_COLLISION_NOISE, "",
-              "the batch executed on another CPU moved it by one"),
+              "each last-bit change measured moved it by one (scenario 5)"),
     NoiseBand("side switches of one run (chapter 6)", SWITCH_NOISE, "",
               "not measured on its own: one discrete decision, given the collisions' band"),
     NoiseBand("time to pass (chapter 7)", PASS_TIME_NOISE_S, "s",
