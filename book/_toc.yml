@@ -25,4 +25,5 @@ parts:
   - caption: Notes
     chapters:
       - file: errata
+      - file: negative_results
       - file: references

@@ -235,10 +235,11 @@ def within_lane(r: Numbers) -> Verdict:
 
 
 def both_sides(r: Numbers) -> Verdict:
-    """Claim 17: passes on the left and on the right, in every batch available."""
+    """Claim 17: passes on the left and on the right, in every batch that records the
+    side (the stored batches of other seeds do not)."""
     return verdict_for_seeds({
         seed: verdict_for_conditions(b["passed_on_left"] > 0 and b["passed_on_right"] > 0)
-        for seed, b in batches(r).items()})
+        for seed, b in batches(r).items() if "passed_on_left" in b})
 
 
 def algorithm_passes(r: Numbers) -> Verdict:
