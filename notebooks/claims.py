@@ -8,6 +8,9 @@ notebook only evaluates and displays:
 
     rows = evaluate(CLAIMS, collect(chapters))
     for part, text in tables(rows, kn).items(): display(Markdown(text))
+
+It is longer than the 600 lines a module should have because most of it is one table:
+the 28 claims, each with the paper's words, its rule and its thresholds.
 """
 
 from __future__ import annotations
