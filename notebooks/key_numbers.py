@@ -1,9 +1,9 @@
 """Key numbers: each chapter prints its results as one marked JSON line, and the
 reproducibility chapter (10) reads them back from the chapters' *stored* outputs.
 
-In a chapter notebook, the last code cell::
+In a chapter notebook, the last code cell (tagged ``nbval-check-output`` in its
+metadata, so that nbval compares its output as text)::
 
-    # NBVAL_CHECK_OUTPUT
     from key_numbers import report
     report("05_cost_terms", {"road_paper_lap_s": round(p["lap"], 2), ...})
 
@@ -22,11 +22,12 @@ output of the run that was committed) and marks them "measured on the machine th
 executed the chapter, not checked": they are as reproducible as the machine they ran on.
 
 `collect` enforces both rules: a ``KEY_NUMBERS`` line must come from a cell that starts
-with ``# NBVAL_CHECK_OUTPUT``, a ``KEY_NUMBERS_MEASURED`` line from one that does not.
+with the ``nbval-check-output`` tag (or reports with tolerances), a
+``KEY_NUMBERS_MEASURED`` line from one that does not.
 
 Tolerances. Numbers from a solver or a closed loop move with the last bit of the floating
 point (another CPU's BLAS kernel, maths without FMA, a raceline solved afresh), so they
-are not compared as text. Their report cell has no ``# NBVAL_CHECK_OUTPUT`` marker and
+are not compared as text. Their report cell has no ``nbval-check-output`` tag and
 passes ``tolerances`` instead::
 
     report("05_cost_terms", numbers, tolerances={
@@ -63,14 +64,16 @@ import nbformat
 
 MARKER = "KEY_NUMBERS"
 MEASURED_MARKER = "KEY_NUMBERS_MEASURED"
-CHECK_TAG = "# NBVAL_CHECK_OUTPUT"
+CHECK_TAG = "nbval-check-output"  # the cell tag with which nbval compares a cell's output
+CHECK_COMMENT = "# NBVAL_CHECK_OUTPUT"  # nbval's comment marker, the same in the source
 MAX_DIGITS = 6  # significant digits a reported float may have
 TOLERANCE_ARG = "tolerances="  # a report cell checked with tolerances says so in its source
 RECORD_ENV = "KEY_NUMBERS_RECORD"  # set: report records, it does not compare
 HERE = Path(__file__).resolve().parent
 
 __all__ = ["KeyNumbers", "KeyNumbersError", "KeyNumbersMovedError", "Tolerance", "collect",
-           "compare", "format_line", "parse_line", "read_notebook", "report", "unchecked"]
+           "compare", "format_line", "is_checked", "parse_line", "read_notebook", "report",
+           "unchecked"]
 
 
 class KeyNumbersError(ValueError):
@@ -282,6 +285,13 @@ def _shown(path: Path) -> str:
     return path.as_posix()
 
 
+def is_checked(cell: Mapping) -> bool:
+    """Whether nbval compares this cell's output as text: the ``nbval-check-output`` tag
+    in its metadata, or nbval's comment marker on its first line."""
+    tags = cell.get("metadata", {}).get("tags", [])
+    return CHECK_TAG in tags or cell.get("source", "").lstrip().startswith(CHECK_COMMENT)
+
+
 def read_notebook(path: str | Path) -> dict:
     """The key numbers stored in one notebook's outputs.
 
@@ -302,8 +312,7 @@ def read_notebook(path: str | Path) -> dict:
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
-        checked = (cell.source.lstrip().startswith(CHECK_TAG)
-                   or TOLERANCE_ARG in cell.source)
+        checked = is_checked(cell) or TOLERANCE_ARG in cell.source
         calls_report = "report(" in cell.source
         reporting_cells += calls_report
         errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]

@@ -103,8 +103,9 @@ def _notebook(path: Path, cells: list) -> Path:
 
 def _report_cell(chapter: str, numbers: dict, *, checked=True, measured=False,
                  stored=True, split=False) -> nbformat.NotebookNode:
-    source = ("# NBVAL_CHECK_OUTPUT\n" if checked else "") + f"report({chapter!r}, ...)"
-    cell = new_code_cell(source)
+    cell = new_code_cell(f"report({chapter!r}, ...)")
+    if checked:
+        cell.metadata["tags"] = ["nbval-check-output"]
     if stored:
         line = kn.format_line(chapter, numbers, measured=measured) + "\n"
         parts = [line[:10], line[10:]] if split else [line]
@@ -138,7 +139,7 @@ def test_a_notebook_without_a_report_cell_says_so(tmp_path):
 
 def test_checked_numbers_must_be_in_a_checked_cell(tmp_path):
     path = _notebook(tmp_path / "05_x.ipynb", [_report_cell("05_x", {"a": 1}, checked=False)])
-    with pytest.raises(kn.KeyNumbersError, match="without # NBVAL_CHECK_OUTPUT"):
+    with pytest.raises(kn.KeyNumbersError, match="without nbval-check-output"):
         kn.read_notebook(path)
 
 
@@ -147,7 +148,7 @@ def test_measured_numbers_must_not_be_in_a_checked_cell(tmp_path):
         _report_cell("05_x", {"t_ms": 1.0}, measured=True),
         _report_cell("05_x", {"a": 1}),
     ])
-    with pytest.raises(kn.KeyNumbersError, match="measured numbers in a # NBVAL_CHECK_OUTPUT"):
+    with pytest.raises(kn.KeyNumbersError, match="measured numbers in a nbval-check-output"):
         kn.read_notebook(path)
 
 
@@ -210,8 +211,9 @@ def _code_cells(path: Path) -> list:
 
 @pytest.mark.parametrize("path", CHAPTERS, ids=lambda p: p.stem)
 def test_every_chapter_ends_with_its_checked_report(path):
-    last = _code_cells(path)[-1].source
-    assert last.startswith("# NBVAL_CHECK_OUTPUT\n") or kn.TOLERANCE_ARG in last, (
+    cell = _code_cells(path)[-1]
+    last = cell.source
+    assert kn.is_checked(cell) or kn.TOLERANCE_ARG in last, (
         f"{path.name}: the last code cell must be the checked key-numbers cell")
     assert f'report("{path.stem}", ' in last, f"{path.name}: report under another name"
 
@@ -243,8 +245,7 @@ def test_timings_are_not_in_checked_cells(path):
     for cell in _code_cells(path):
         if "from key_numbers import" not in cell.source or "report(" not in cell.source:
             continue
-        checked = (cell.source.startswith("# NBVAL_CHECK_OUTPUT")
-                   or kn.TOLERANCE_ARG in cell.source)
+        checked = kn.is_checked(cell) or kn.TOLERANCE_ARG in cell.source
         assert checked != ("measured=True" in cell.source), cell.source[:80]
         if checked:
             for word in ("solve_ms", "wall", "realtime_factor", "perf_counter"):
@@ -360,8 +361,8 @@ def test_a_report_with_tolerances_counts_as_checked(tmp_path):
 def test_the_solver_chapters_check_their_key_numbers_with_tolerances(path):
     """Chapters 4 to 9 report numbers from IPOPT or a closed loop: compared within
     tolerances, not as text (last-bit floating-point changes move them)."""
-    last = _code_cells(path)[-1].source
-    assert kn.TOLERANCE_ARG in last and not last.startswith("# NBVAL_CHECK_OUTPUT")
+    cell = _code_cells(path)[-1]
+    assert kn.TOLERANCE_ARG in cell.source and not kn.is_checked(cell)
 
 
 def test_every_tolerance_names_a_number_its_chapter_reports():
@@ -376,3 +377,10 @@ def test_every_tolerance_names_a_number_its_chapter_reports():
         for pattern, tolerance in table.items():
             assert any(fnmatch.fnmatchcase(key, pattern) for key in numbers), (chapter, pattern)
             assert tolerance.why, f"{chapter}: {pattern} does not say where it comes from"
+
+
+@pytest.mark.parametrize("path", [*CHAPTERS, REPRO], ids=lambda p: p.stem)
+def test_nbval_markers_are_tags_not_comments(path):
+    """The reader sees no test machinery: nbval's marker is a cell tag, not a comment."""
+    for cell in _code_cells(path):
+        assert "NBVAL_" not in cell.source, f"{path.name}: a comment marker in {cell.source[:60]!r}"
