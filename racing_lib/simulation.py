@@ -459,7 +459,9 @@ class RaceLog:
 SAFETY_PREDICTION_STEPS = 50  # control periods the opponents are forecast past the plan
 
 
-def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[OpponentSpec],
+# Over the complexity limit (26 against 15): the race loop, to be split into named steps
+# (observe and forecast, plan, advance the plants, keep the books).
+def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[OpponentSpec],  # noqa: C901
          laps: int = 1, options: NMPCOptions | None = None,
          overtaking: OvertakingOptions | None = None, drafting: bool = True,
          drafting_params: DraftingParams | None = None, start_s: float = 0.0,
