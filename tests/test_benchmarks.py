@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -23,6 +25,7 @@ def batch(cache: Path, *args: str) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_the_passing_batch_prints_a_record_per_scenario_and_the_totals(tmp_path):
     (record,) = json.loads(batch(tmp_path, "--json"))
     assert record["seed"] == 0 and record["scenario"] == 0

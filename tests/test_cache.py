@@ -136,6 +136,7 @@ def _writer(path: str, rounds: int) -> None:
                     {"key": "k"})
 
 
+@pytest.mark.slow
 def test_a_reader_never_sees_half_of_a_rewrite(tmp_path):
     path = tmp_path / "e.npz"
     _writer(str(path), 1)
@@ -160,6 +161,7 @@ def _optimise_oval(folder: str, queue) -> None:
     queue.put((line.compute_s > 0.0, line.lap_time))
 
 
+@pytest.mark.slow
 def test_two_processes_asking_for_one_key_compute_it_once(tmp_path):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()

@@ -53,6 +53,7 @@ def test_raceline_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch)
     assert out_csv.is_file() and "minimum-curvature" in err  # progress on stderr
 
 
+@pytest.mark.slow
 def test_lap_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
     from shapes import oval
 
@@ -80,6 +81,7 @@ def test_lap_refuses_zero_laps(capsys):
     assert status == 2 and out == "" and "--laps" in err
 
 
+@pytest.mark.slow
 def test_race_json_and_animation(capsys, tmp_path, monkeypatch):
     from shapes import oval
 
@@ -121,6 +123,7 @@ def test_a_negative_slide_weight_exits_2_naming_the_option(capsys, command):
     assert "--slide-weight" in err and "slide_weight" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, monkeypatch):
     from shapes import oval
 

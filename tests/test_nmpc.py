@@ -163,6 +163,7 @@ def test_two_seconds_of_closed_loop_follow_the_raceline(setup):
     assert log.summary()["solves"] == 50
 
 
+@pytest.mark.slow
 def test_a_car_at_rest_gets_going_and_its_solves_converge(setup):
     """At v = 0 the speed in the path rows has no derivative; the planner starts from a
     creep instead, so the first solves may fail (counted) but never with a NaN, and the
@@ -188,6 +189,7 @@ def test_a_state_that_is_not_six_finite_numbers_is_refused(setup):
 
 @pytest.mark.parametrize("cost,start", [("paper", "offset"), ("paper", "angle"),
                                         ("contouring", "offset"), ("contouring", "slow")])
+@pytest.mark.slow
 def test_a_lap_from_off_the_raceline_stays_inside_the_track(setup, cost, start):
     track, line = setup
     x0 = named_start(line, track, CAR, start, s=20.0)
@@ -243,6 +245,7 @@ def test_a_missed_deadline_is_a_counted_failure_with_the_shifted_plan(setup):
     assert np.allclose(plan.u, good.inputs[1])
 
 
+@pytest.mark.slow
 def test_compiled_derivatives_give_the_interpreted_plan(setup, tmp_path, monkeypatch):
     """codegen=True: build_all generates the C code, gcc compiles it into the cache and
     the solve matches the interpreted one; a second planner loads the cached library."""

@@ -182,6 +182,7 @@ def test_a_car_clear_beside_the_target_and_about_to_reach_it_keeps_its_side():
         OvertakingOptions(commit_time=-1.0)
 
 
+@pytest.mark.slow
 def test_the_ego_car_starts_at_its_speed_ceiling_unless_told(setup):
     track, line = setup
     log = race(line, track, CAR, [], laps=1, options=NMPCOptions(), max_time=0.04)
@@ -206,6 +207,7 @@ def test_the_prediction_brakes_where_the_raceline_brakes(setup):
         predict_along(line, s0, 0.0, v0, 5, 0.04, keep="pace")
 
 
+@pytest.mark.slow
 def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
     track, line = setup
     log = race(line, track, CAR, [OpponentSpec(gap=30.0, speed_fraction=0.75)], laps=1,
@@ -222,6 +224,7 @@ def test_a_short_race_behind_a_slower_car_has_no_collision(setup):
     assert 0 <= summary["solver_recoveries"] <= summary["solver_failures"]
 
 
+@pytest.mark.slow
 def test_with_the_plan_check_every_applied_plan_was_verified_or_braked(setup):
     from racing_lib.safety import PlanCheck, SafetyOptions
 
@@ -268,6 +271,7 @@ def test_algorithm_1_replaces_a_plan_that_fails_the_check_by_a_candidate_that_pa
     assert not never.verified
 
 
+@pytest.mark.slow
 def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones(setup):
     from racing_lib.overtaking import OvertakingOptions
 
@@ -289,6 +293,7 @@ def test_the_two_candidates_solved_in_worker_processes_match_the_sequential_ones
             decisions[False].candidates[side].cost, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_a_small_seeded_batch_of_passes_has_no_collision_and_stays_on_track(setup):
     """The chapter-6 batch in small: three seeded scenarios on the oval, each raced until
     the ego car is 10 m ahead (or 12 s are up).

@@ -47,6 +47,7 @@ def test_an_rti_step_lands_close_to_the_full_solution(setup):
     assert np.abs(plan.s - exact.s).max() < 0.3  # m
 
 
+@pytest.mark.slow
 def test_a_closed_loop_lap_stays_inside_the_track(setup):
     track, line = setup
     planner = rti.RTIPlanner(line, track, CAR, OPT)
@@ -122,6 +123,7 @@ def test_the_convexified_hessian_is_positive_definite_and_keeps_a_convex_one(set
     assert np.allclose(dense(out), given, atol=2 * planner.rti.eigen_floor)
 
 
+@pytest.mark.slow
 def test_the_rti_race_is_the_simulators_race_with_another_planner(setup):
     track, line = setup
     options = NMPCOptions(max_opponents=1)
@@ -155,6 +157,7 @@ def test_the_indexed_shifts_are_the_planners(setup):
     assert np.array_equal(planner._shifted_lam_g(lam_g), Planner._shifted_lam_g(planner, lam_g))
 
 
+@pytest.mark.slow
 def test_the_bench_record_has_the_rti_and_its_lap_time_against_the_tuned_solve(
         setup, tmp_path, monkeypatch):
     from shapes import oval
