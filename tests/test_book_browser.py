@@ -422,6 +422,15 @@ def test_page_renders(rendered, docname):
 
 
 @pytest.mark.parametrize("docname", DOCNAMES)
+def test_no_test_machinery_on_the_page(rendered, docname):
+    """nbval's markers and the key-numbers lines are for the tests, not the reader: they
+    are cell tags and removed cells, so no page shows them (hidden or not)."""
+    text = rendered[docname].dom_text
+    found = [word for word in ("NBVAL", "KEY_NUMBERS") if word in text]
+    check(not found, f"{docname}: the page shows test machinery: {found}")
+
+
+@pytest.mark.parametrize("docname", DOCNAMES)
 def test_nothing_from_the_network(rendered, docname):
     r = rendered[docname]
     check(
