@@ -59,41 +59,28 @@ SIDES = ("left", "right")
 
 @dataclass(frozen=True)
 class OvertakingOptions:
-    """Settings of Algorithm 1.
+    """Settings of Algorithm 1 (paper Sec. IV-B.1; "ours" marks an addition).
 
     Attributes:
         vicinity: T_d, the distance between a planned ego position and an opponent's
-            predicted position that starts the strategy [m].
-        sensor_range: opponents further than this from the ego car are not detected [m].
-            70 m: the tow reaches 65 m behind a car (:mod:`racing_lib.drafting`), and in
-            the one-second horizon the ego car closes on a slower car by well under that;
-            every opponent in view costs the NLP its terms.
+            predicted one that starts the strategy [m] (default 15).
+        sensor_range: opponents further than this are not detected [m] (default 70: the
+            tow reaches 65 m behind a car, and each opponent in view costs the NLP).
         side_factor: |d| as a multiple of half the sum of the two cars' widths [-]
-            (2: the gap between the cars is one car width).
-        memory: reuse the stored direction for the same target (Algorithm 1); off, both
-            sides are optimised at every step (for the flip-flop comparison).
-        parallel: optimise the two candidates in two worker processes.
-        closing_time: how far ahead the target's predicted path is searched for a side
-            that closes [s] (ours, see :func:`closed_sides`); 0, the default, turns the
-            check off. Measured with 2 s on chapter 6's road batch: it did not prevent
-            the one collision there (scenario 19, into the hairpin at s = 2922 m: the
-            ego car, braking at the limit behind a slower car, dodges to the closing
-            side whatever side was chosen), and it removes a candidate from most turns.
-            With the slide bound (``NMPCOptions.max_lateral_speed``), 1 s and 2 s moved
-            the batch's collisions to other scenarios and did not remove them. (All
-            measured before :func:`keeps_side`: the dodge was the memory restarting the
-            choice of side behind the target, and with that fixed scenario 19 passes
-            without the check.)
-        closing_margin: room beyond the ego car's width that a side must keep [m].
-        commit_time: a car already clear beside the target that would reach its tail
-            within this time [s] at its closing speed keeps that side
-            (:func:`committed_side`; ours); 0, the default, turns the rule off.
-            Measured on chapter 6's road batch, seed 0 (``benchmarks/overtake_batch.py
-            --commit-time 1``): it removes the late crossing behind the target of
-            scenario 2 but not the collisions of scenarios 5 and 9 (tailgating in the
-            target's lane); with ``closing_time`` 1 s as well those three are clean, and
-            scenario 19 (the hairpin at 2930 m) collides instead, with 22 track-limit
-            steps. Not a default for that reason.
+            (default 2: the gap between the cars is one car width).
+        memory: reuse the stored direction for the same target (default True, Algorithm
+            1); False optimises both sides at every step.
+        parallel: optimise the two candidates in two worker processes (default False).
+        closing_time: how far ahead the target's path is searched for a side that closes
+            [s] (default 0: off; ours, :func:`closed_sides`).
+        closing_margin: room beyond the ego car's width that a side must keep [m]
+            (default 1).
+        commit_time: a car clear beside the target that would reach its tail within this
+            time [s] keeps that side (default 0: off; ours, :func:`committed_side`).
+
+    Example:
+        >>> OvertakingOptions(memory=False).vicinity
+        15.0
     """
 
     vicinity: float = 15.0
