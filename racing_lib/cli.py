@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import os
 import re
 import sys
@@ -31,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
-from racing_lib.errors import InputError
+from racing_lib.errors import InputError, read_number
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
@@ -48,8 +47,6 @@ DEFAULT_MAX_TRACK_KM, DEFAULT_MAX_TRACK_POINTS = 30.0, 100_000
 MIN_BENCH_TIME = 1.0
 
 _WHOLE = re.compile(r"[+-]?[0-9]+")
-_REAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_NOT_FINITE = {"nan", "inf", "infinity"}
 
 
 class CliError(InputError):
@@ -130,21 +127,15 @@ class Number:
         return value
 
     def _parse(self, text: str) -> int | float:
-        if not text.isascii():
-            raise CliError(f"{self.flag} must be a number in ASCII digits (0-9), got {text!r}")
-        if self.whole:
-            if not _WHOLE.fullmatch(text):
-                raise CliError(f"{self.flag} must be a whole number, got {text!r}")
-            return int(text)
-        finite = f"{self.flag} must be a finite number, got {text!r}"
-        if text.lower().lstrip("+-") in _NOT_FINITE:
-            raise CliError(finite)
-        if not _REAL.fullmatch(text):
-            raise CliError(f"{self.flag} must be a number, got {text!r}")
-        value = float(text)
-        if not math.isfinite(value):  # an overflow such as 1e999
-            raise CliError(finite)
-        return value
+        try:
+            value = read_number(text)  # ASCII digits, finite: as a track file's fields
+        except ValueError as error:
+            raise CliError(f"{self.flag} must be {str(error).removeprefix('expected ')}") from None
+        if not self.whole:
+            return value
+        if not _WHOLE.fullmatch(text):
+            raise CliError(f"{self.flag} must be a whole number, got {text!r}")
+        return int(text)
 
 
 def _show(value: float) -> str:
@@ -231,19 +222,15 @@ def _check_output(flag: str, path: str | None) -> None:
 
 
 def _check_cache() -> None:
-    """Refuse a raceline cache folder ($RACING_LIB_CACHE) that could not be written: the
-    raceline is written there after its solve, and the generated solvers too."""
-    from racing_lib.raceline import cache_dir
+    """Refuse a cache folder ($RACING_LIB_CACHE) that could not be written: racelines and
+    generated solvers are written there after their work."""
+    from racing_lib import cache
 
-    root = cache_dir()
-    what = f"raceline cache {root}" + (" ($RACING_LIB_CACHE)"
-                                       if os.environ.get("RACING_LIB_CACHE") else "")
-    if root.exists() and not root.is_dir():
-        raise CliError(f"{what}: not a folder")
-    folder = root
-    while not folder.exists() and folder != folder.parent:  # mkdir -p creates the rest
-        folder = folder.parent
-    _writable_folder(folder, what)
+    try:
+        cache.check_writable()
+    except cache.CacheError as error:
+        hint = " ($RACING_LIB_CACHE)" if os.environ.get("RACING_LIB_CACHE") else ""
+        raise CliError(f"{error}{hint}") from error
 
 
 def _raceline_options(args: argparse.Namespace) -> Any:

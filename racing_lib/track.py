@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
-from racing_lib.errors import InputError
+from racing_lib.errors import InputError, read_number
 
 __all__ = [
     "CSV_COLUMNS",
@@ -770,9 +770,6 @@ def _boundary_crossing(
 # CSV files.
 
 
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-"""A number as the CSV format writes it: ASCII digits, an optional point and exponent."""
-
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 """A column name in a header."""
 
@@ -839,26 +836,6 @@ def _read_text(p: Path, label: str, limits: _Limits) -> str:
     return text
 
 
-def _number(field: str) -> float:
-    """The value of one CSV field [m].
-
-    Raises:
-        ValueError: with what was expected and what was found (a message's tail). Only
-            ASCII numbers are read: Python's ``float`` would also take full-width or other
-            Unicode digits, underscores, ``nan`` and ``inf``.
-    """
-    if not field.isascii():
-        char = next(c for c in field if not c.isascii())
-        raise ValueError(
-            f"expected a finite number in ASCII digits (0-9), got {field!r} (non-ASCII "
-            f"character {char!r}, U+{ord(char):04X})"
-        )
-    value = float(field) if _NUMBER.fullmatch(field) else math.nan
-    if not math.isfinite(value):  # also an overflow such as 1e999
-        raise ValueError(f"expected a finite number, got {field!r}")
-    return value
-
-
 def _reads_as_number(field: str) -> bool:
     """Whether Python reads ``field`` as a number (then a line holding it is data)."""
     try:
@@ -912,7 +889,7 @@ def _data_row(line: str, where: str, names: tuple[str, ...]) -> list[float]:
     values: dict[str, float] = {}
     for column, field in zip(names, fields, strict=True):
         try:
-            values[column] = _number(field)
+            values[column] = read_number(field)
         except ValueError as exc:
             raise TrackError(f"{where}, column {column}: {exc}") from None
     return [values[c] for c in CSV_COLUMNS]
