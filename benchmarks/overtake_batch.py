@@ -27,15 +27,18 @@ from typing import Any
 
 def run(track_name: str, method: str, count: int, seed: int, index: int,
         nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool,
-        slide_weight: float | None = None) -> dict[str, Any]:
-    """One scenario of the batch (``index`` of ``count`` on ``seed``): its record."""
+        slide_weight: float | None = None, planner: str = "racecraft",
+        prediction: str = "driver", delay: bool = False) -> dict[str, Any]:
+    """One scenario of the batch (``index`` of ``count`` on ``seed``; ``index == count``
+    is the seed's racing scenario): its record."""
     import numpy as np
 
     from racing_lib import params, raceline
     from racing_lib.nmpc import NMPCOptions
     from racing_lib.overtaking import OvertakingOptions
     from racing_lib.safety import SafetyOptions
-    from racing_lib.simulation import overtake_scenarios, run_overtake
+    from racing_lib.sides import RacecraftOptions
+    from racing_lib.simulation import overtake_scenarios, racing_scenario, run_overtake
     from racing_lib.track import load
 
     car = params.av21()
@@ -43,14 +46,18 @@ def run(track_name: str, method: str, count: int, seed: int, index: int,
     options = (raceline.RacelineOptions() if slide_weight is None
                else raceline.RacelineOptions(slide_weight=slide_weight))
     line = raceline.optimise(track, car, method, options=options)
-    scenario = overtake_scenarios(count, line, seed=seed)[index]
+    scenario = (racing_scenario(line, seed) if index == count
+                else overtake_scenarios(count, line, seed=seed)[index])
     t0 = time.perf_counter()
     record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
                           OvertakingOptions(**overtaking),
-                          safety=SafetyOptions() if safety else None)
+                          safety=SafetyOptions() if safety else None,
+                          racecraft=RacecraftOptions() if planner == "racecraft" else None,
+                          prediction=prediction, delay=delay)
     log = record.pop("log")
     record.pop("scenario")
-    record.update(seed=seed, scenario=index, wall_s=round(time.perf_counter() - t0, 1),
+    record.update(seed=seed, scenario=index, racing=scenario.defend,
+                  wall_s=round(time.perf_counter() - t0, 1),
                   solve_ms_median=round(1e3 * float(np.median(log.solve_s)), 1),
                   solve_ms_p95=round(1e3 * float(np.percentile(log.solve_s, 95)), 1),
                   closest_m=round(record["closest_m"], 2))
@@ -79,6 +86,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--slide-weight", type=float,
                         help="the raceline's RacelineOptions.slide_weight")
     parser.add_argument("--safety", action="store_true", help="check every plan")
+    parser.add_argument("--planner", choices=("racecraft", "soft"), default="racecraft",
+                        help="Algorithm 1 with the side as constraints (default) or with "
+                             "the soft keep-out wall only")
+    parser.add_argument("--prediction", choices=("driver", "line"), default="driver",
+                        help="forecast the opponent with its driver (default) or along the "
+                             "raceline")
+    parser.add_argument("--delay", action="store_true",
+                        help="apply each control one step late")
+    parser.add_argument("--racing", type=int, choices=(0, 1), default=1,
+                        help="add each seed's racing scenario (an equal-speed opponent "
+                             "that defends the inside; default 1)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -92,32 +110,50 @@ def main(argv: list[str] | None = None) -> None:
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
                   if value is not None}
-    indices = args.scenarios or range(args.count)
+    indices = list(args.scenarios or range(args.count))
+    if args.racing and not args.scenarios:
+        indices.append(args.count)
     jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety,
-             args.slide_weight) for seed in args.seeds for i in indices]
+             args.slide_weight, args.planner, args.prediction, args.delay)
+            for seed in args.seeds for i in indices]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, *zip(*jobs, strict=True)))
     if args.json:
         print(json.dumps(rows, indent=1, default=str))
         return
-    print(f"settings: {nmpc or 'defaults'} {overtaking or ''}"
+    print(f"settings: {args.planner} planner, {args.prediction} prediction"
+          f"{', one step of delay' if args.delay else ''} {nmpc or ''} {overtaking or ''}"
           f"{'' if args.slide_weight is None else f' slide_weight {args.slide_weight}'}"
           f"{' with the plan check' if args.safety else ''}")
-    print(f"{'seed':>4} {'sc':>3} {'passed':>6} {'coll':>4} {'limit':>5} {'fail':>4} "
-          f"{'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} {'wall [s]':>8}")
+    print(f"{'seed':>4} {'sc':>3} {'race':>4} {'passed':>6} {'coll':>4} {'limit':>5} "
+          f"{'viol':>4} {'fail':>4} {'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} "
+          f"{'wall [s]':>8}")
     for r in rows:
-        print(f"{r['seed']:>4} {r['scenario']:>3} {r['passed']!s:>6} {r['collisions']:>4} "
-              f"{r['track_limit_violations']:>5} {r['solver_failures']:>4} "
-              f"{r['closest_m']:>11.2f} {r['solve_ms_median']:>11.1f} "
-              f"{r['solve_ms_p95']:>8.1f} {r['wall_s']:>8.1f}")
+        print(f"{r['seed']:>4} {r['scenario']:>3} {'yes' if r['racing'] else '':>4} "
+              f"{r['passed']!s:>6} {r['collisions']:>4} {r['track_limit_violations']:>5} "
+              f"{r['violating_plans']:>4} {r['solver_failures']:>4} {r['closest_m']:>11.2f} "
+              f"{r['solve_ms_median']:>11.1f} {r['solve_ms_p95']:>8.1f} {r['wall_s']:>8.1f}")
     for seed in args.seeds:
-        mine = [r for r in rows if r["seed"] == seed]
-        print(f"seed {seed}: {sum(r['passed'] for r in mine)}/{len(mine)} passed, "
-              f"{sum(r['collisions'] for r in mine)} collisions "
-              f"({sum(r['collisions'] > 0 for r in mine)} scenarios), "
-              f"{sum(r['track_limit_violations'] for r in mine)} track-limit steps "
-              f"({sum(r['track_limit_violations'] > 0 for r in mine)} scenarios), "
-              f"{sum(r['solver_failures'] for r in mine)} failed solves")
+        _totals(f"seed {seed}", [r for r in rows if r["seed"] == seed])
+    _totals("all", rows)
+
+
+def _totals(label: str, rows: list[dict[str, Any]]) -> None:
+    """One line of totals: passes of the seeded scenarios and of the racing ones, and the
+    safety counts over all of them (collisions and corner-counted track-limit steps)."""
+    seeded = [r for r in rows if not r["racing"]]
+    racing = [r for r in rows if r["racing"]]
+    worst = max((r["forecast_error"].get("lateral_max_m", 0.0) for r in rows), default=0.0)
+    racing_passes = sum(r["passed"] for r in racing)
+    extra = f" (racing: {racing_passes}/{len(racing)})" if racing else ""
+    print(f"{label}: {sum(r['passed'] for r in seeded)}/{len(seeded)} passed{extra}, "
+          f"{sum(r['collisions'] for r in rows)} collisions "
+          f"({sum(r['collisions'] > 0 for r in rows)} scenarios), "
+          f"{sum(r['track_limit_violations'] for r in rows)} track-limit steps "
+          f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios), "
+          f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows, "
+          f"{sum(r['solver_failures'] for r in rows)} failed solves, "
+          f"forecast error across <= {worst:.2f} m")
 
 
 if __name__ == "__main__":

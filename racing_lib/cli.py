@@ -372,8 +372,12 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
     from racing_lib.nmpc import NMPCOptions
     from racing_lib.raceline import optimise
     from racing_lib.safety import SafetyOptions
+    from racing_lib.sides import RacecraftOptions
     from racing_lib.simulation import race
 
+    if args.safety and args.planner == "racecraft":
+        raise CliError("--safety checks the plans of --planner soft; the racecraft "
+                       "planner's rows and terminal set are its check")
     raceline_options = _raceline_options(args)
     weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
     options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3),
@@ -388,12 +392,15 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
         line = optimise(track, car, options=raceline_options, progress=True)
     with _step("race"):
         log = race(line, track, car, opponents, laps=args.laps, options=options,
-                   progress=True, safety=SafetyOptions() if args.safety else None)
+                   progress=True, safety=SafetyOptions() if args.safety else None,
+                   racecraft=RacecraftOptions() if args.planner == "racecraft" else None,
+                   prediction=args.prediction, delay=args.delay)
         result = {"track": track.name, "braking": car.braking, "laps": args.laps,
                   "opponents": args.opponents,
                   "seed": args.seed, "drafting_cost": not args.no_drafting_cost,
                   "codegen": args.codegen, "horizon_s": round(options.horizon * options.dt, 3),
-                  "safety": args.safety, **log.summary(),
+                  "safety": args.safety, "planner": args.planner,
+                  "prediction": args.prediction, "delay": args.delay, **log.summary(),
                   "planner_build_s": round(log.extra["planner_build_s"], 1)}
     if args.safety:
         result["brake_steps"] = int(log.extra["brake_steps"])
@@ -506,6 +513,14 @@ def _add_subcommands(sub: Any) -> None:
     p.add_argument("--safety", action="store_true",
                    help="check every plan before it is applied and brake when none passes "
                         "(racing_lib.safety; ours, off by default); adds brake_steps")
+    p.add_argument("--planner", choices=("racecraft", "soft"), default="racecraft",
+                   help="Algorithm 1 with the side, follow and terminal rows "
+                        "(racing_lib.racecraft, default) or with the soft keep-out wall only")
+    p.add_argument("--prediction", choices=("driver", "line"), default="driver",
+                   help="forecast the opponents with their own driver (default) or along "
+                        "the raceline")
+    p.add_argument("--delay", action="store_true",
+                   help="apply each control one step late, planned from the predicted state")
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=None,

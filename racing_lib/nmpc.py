@@ -62,7 +62,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from racing_lib import costs
+from racing_lib import costs, sides
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
@@ -209,6 +209,7 @@ class Opponent:
     length: float = 4.9
     width: float = 1.93
     prediction: np.ndarray | None = None  # (>= horizon + 1, 4) x, y, phi, speed
+    s: float | None = None  # its arc length on the raceline now [m], if known
 
     def forecast(self, horizon: int, dt: float) -> np.ndarray:
         """(horizon + 1, 4) predicted x, y, phi, speed, one row per step of dt [s]."""
@@ -267,11 +268,34 @@ class Plan:
     cost: float
     retried: bool = False  # the first attempt failed and the exact Hessian was tried
     recovery: bool = False  # failed again: u is the tracking driver's, not the plan's
+    mode: str | None = None  # the racecraft rows it was solved with (sides.MODES), if any
+    violation: float = 0.0  # the largest slack of those rows [m] (0: met exactly)
+    edge_slack: float = 0.0  # the largest track-limit slack from stage 2 on [m]
+
+
+@dataclass(frozen=True)
+class SideTarget:
+    """The racecraft rows of one solve (:mod:`racing_lib.sides`): ``mode`` (left, right
+    or follow) of the opponent at ``index`` in the list passed to :meth:`Planner.solve`."""
+
+    mode: str
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        if self.mode not in sides.MODES:
+            raise ValueError(f"SideTarget.mode must be one of {sides.MODES}, got {self.mode!r}")
 
 
 _N_REF = 15  # rows of the local raceline model per stage
 CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner._arguments)
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
+
+
+def _fit(v: np.ndarray, n: int) -> np.ndarray:
+    """A copy of ``v`` cut or padded with zeros to ``n`` entries: the NLPs with the
+    racecraft rows have their slacks and rows at the end, after the others'."""
+    v = np.asarray(v, dtype=float)
+    return v[:n].copy() if v.size >= n else np.r_[v, np.zeros(n - v.size)]
 
 
 def _shift_rows(a: np.ndarray) -> np.ndarray:
@@ -444,10 +468,14 @@ class Planner:
     """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
-                 options: NMPCOptions | None = None, share: Planner | None = None):
+                 options: NMPCOptions | None = None, share: Planner | None = None,
+                 racecraft: sides.RacecraftOptions | None = None):
         """``share``: another planner of the same configuration whose NLPs this one uses
-        (each planner keeps its own warm start; e.g. Algorithm 1's two candidates)."""
+        (each planner keeps its own warm start; e.g. Algorithm 1's two candidates).
+        ``racecraft``: give the NLPs with opponents the rows of :mod:`racing_lib.sides`
+        (default None: without them), used by :meth:`solve` with ``side``."""
         self.line, self.track, self.car = line, track, car
+        self.racecraft = racecraft
         self.options = opt = options or NMPCOptions()
         self.failures = 0
         self.solves = 0
@@ -479,8 +507,13 @@ class Planner:
                          np.zeros(2 * (N + 1))]
         self.ubx = np.r_[ub_state.ravel(), np.tile([car.delta_max, 1.0], N),
                          np.full(2 * (N + 1), np.inf)]
+        # The car's straight-line braking on a speed grid, for the terminal safe set.
+        self._brake_speeds = np.arange(0.0, 121.0, 1.0)
+        zero = np.zeros_like(self._brake_speeds)
+        f = forces(self._brake_speeds, zero, zero, zero, zero - 1.0, car)
+        self._brake_decel = np.maximum(-(f["F_Rx"] + f["F_Fx"]) / car.m, 1.0)
         if share is not None and (share.options != opt or share.line is not line
-                                  or share.car != car):
+                                  or share.car != car or share.racecraft != racecraft):
             raise ValueError("a planner can share the NLPs of one with the same raceline, "
                              "car and options only")
         self._problems: dict[int, _Problem] = {} if share is None else share._problems
@@ -549,6 +582,7 @@ class Planner:
         path_rows, shooting_rows, euler_rows = [], [], []
         J = 0
         s_proj, margins = [], []  # margins: room to the left and right edge per stage
+        laterals, speeds = [], []  # per stage, for the racecraft rows
         half_l, half_w = 0.5 * car.length, 0.5 * car.width
         sensors = [(half_l, 0.0), (half_l, half_w), (half_l, -half_w), (0.0, half_w),
                    (0.0, -half_w), (-half_l, half_w), (-half_l, -half_w)]
@@ -576,6 +610,8 @@ class Planner:
             line_speed = r_[9] + r_[10] * ds
             room_l, room_r = r_[11] + r_[12] * ds, r_[13] + r_[14] * ds
             speed = ca.sqrt(vx**2 + vy**2)
+            laterals.append(lateral)
+            speeds.append(speed)
             # X_l: between the boundaries, softened; and the raceline's speed as a ceiling.
             path_rows += [lateral - room_l - slack[k], lateral + room_r + slack[k],
                           speed - opt.speed_margin * line_speed - vslack[k]]
@@ -624,8 +660,25 @@ class Planner:
 
         z = ca.vertcat(ca.vec(X), ca.vec(U), slack, vslack)
         p = ca.vertcat(x0, u_prev, ca.vec(ref), alpha_cd, ca.vec(opp), opp_size)
-        g = ca.vertcat(X[:, 0] - x0, *path_rows, *shooting_rows, *edge_rows)
-        assert g.numel() == self.lbg.size
+        side_rows: list[ca.SX] = []
+        if self._has_rows(M):
+            # The racecraft rows of the target (racing_lib.sides), one per stage 1..N and
+            # the terminal one, each with its L1-penalised slack.
+            rc = self.racecraft
+            scalars = ca.SX.sym("side", sides.N_TARGET_SCALARS)
+            ds0 = ca.SX.sym("side_ds0", N + 1)  # warm-start s_k less the target's s_k
+            n_o = ca.SX.sym("side_n", N + 1)  # the target's lateral position
+            sigma = ca.SX.sym("side_slack", N + 1)
+            for k in range(1, N + 1):
+                side_rows.append(sides.row(ds0[k] + s_proj[k], laterals[k] - n_o[k],
+                                           speeds[k], scalars, rc) + sigma[k - 1])
+            side_rows.append(sides.terminal_row(ds0[N] + s_proj[N], laterals[N] - n_o[N],
+                                                speeds[N], scalars, rc) + sigma[N])
+            J += rc.penalty * ca.sum1(sigma)
+            z = ca.vertcat(z, sigma)
+            p = ca.vertcat(p, scalars, ds0, n_o)
+        g = ca.vertcat(X[:, 0] - x0, *path_rows, *shooting_rows, *edge_rows, *side_rows)
+        assert g.numel() == self.lbg.size + len(side_rows)
         deadline = {} if opt.deadline is None else {"max_wall_time": float(opt.deadline)}
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": opt.max_iter, "tol": opt.tol,
                  **deadline,
@@ -636,7 +689,8 @@ class Planner:
             # The Hessian of the Lagrangian with each RK4 step's curvature replaced by that
             # of one Euler step (the same to O(dt^2)): about a fifth of the exact Hessian's
             # cost. Gradients and Jacobians stay exact, so the solution is the same.
-            g_euler = ca.vertcat(X[:, 0] - x0, *path_rows, *euler_rows, *edge_rows)
+            g_euler = ca.vertcat(X[:, 0] - x0, *path_rows, *euler_rows, *edge_rows,
+                                 *side_rows)
             lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
             hess = ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g_euler), z)[0])
             hess_euler = ca.Function(
@@ -710,9 +764,40 @@ class Planner:
         s[0] = s0
         return s
 
+    def _has_rows(self, n_opponents: int) -> bool:
+        """Whether the NLP for ``n_opponents`` carries the racecraft rows."""
+        return self.racecraft is not None and n_opponents >= 1
+
+    def _side_parameters(self, side: SideTarget | None, opponents: list[Opponent],
+                         s_guess: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """The racecraft rows' parameters: the mode's scalars, then per stage the warm
+        start's arc length less the target's and the target's lateral position (all
+        zero without ``side``: the rows are then 0 + slack >= 0, inert)."""
+        N, dt, line = self.options.horizon, self.options.dt, self.line
+        if side is None:
+            return np.zeros(sides.N_TARGET_SCALARS + 2 * (N + 1))
+        if not 0 <= side.index < len(opponents):
+            raise ValueError(f"Planner.solve: side.index {side.index} is not one of the "
+                             f"{len(opponents)} opponents")
+        o = opponents[side.index]
+        f = o.forecast(N, dt)
+        start = (float(o.s) if o.s is not None
+                 else float(line.project(np.array([o.x]), np.array([o.y]))[0]))
+        along = np.r_[0.0, np.cumsum(np.hypot(np.diff(f[:, 0]), np.diff(f[:, 1])))]
+        s_o = np.asarray(line.project(f[:, 0], f[:, 1], iterations=3, s_guess=start + along),
+                         dtype=float)
+        n_o = np.asarray(line.lateral_error(f[:, 0], f[:, 1], s_o), dtype=float)
+        speed = float(np.hypot(state[3], state[4]))
+        decel = self.racecraft.brake_fraction * float(np.interp(speed, self._brake_speeds,
+                                                                self._brake_decel))
+        scalars = sides.mode_scalars(side.mode, (self.car.length, self.car.width),
+                                     (o.length, o.width), float(f[N, 3]), decel,
+                                     self.racecraft)
+        return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o]
+
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
               opponents: list[Opponent] | None = None, alpha_cd: Any = None,
-              guess: np.ndarray | None = None) -> Plan:
+              guess: np.ndarray | None = None, side: SideTarget | None = None) -> Plan:
         """Plan from ``state`` whose projection on the raceline is about ``s0`` [m].
 
         Args:
@@ -722,30 +807,46 @@ class Planner:
             opponents: detected opponents (at most ``max_opponents``, the first ones).
             alpha_cd: drafting factor per stage (default 1: no tow).
             guess: an initial trajectory (``z`` layout) instead of the shifted last plan.
+            side: the racecraft rows to meet (a planner built with ``racecraft`` and at
+                least one opponent; :mod:`racing_lib.sides`).
         """
         opt = self.options
         state, u_prev, opponents, alpha_cd = self._arguments(state, u_prev, opponents,
                                                              alpha_cd)
+        rows = self._has_rows(len(opponents))
+        if side is not None and not rows:
+            raise ValueError("Planner.solve: side needs a planner built with racecraft "
+                             "and at least one opponent")
         problem = self._problem(len(opponents))
+        n_z = self._n_x + self._n_u + (3 if rows else 2) * (opt.horizon + 1)
+        n_g = self.lbg.size + (opt.horizon + 1 if rows else 0)
         if guess is not None:
             z0 = np.asarray(guess, dtype=float)
         elif self._z_prev is not None:
             z0 = self._shifted(self._z_prev, state)
         else:
             z0 = self.initial_guess(state, s0, u_prev)
-        z0 = z0.copy()
+        z0 = _fit(z0, n_z)  # a plan of an NLP with or without the racecraft slacks
         z0[:N_STATES] = state
         s_guess = self._s_guess(z0, s0)
         p = self._parameters(state, u_prev, s_guess, alpha_cd, opponents)
+        if rows:
+            p = np.r_[p, self._side_parameters(side, opponents, s_guess, state)]
         kwargs: dict[str, Any] = {}
         warm = self._lam_prev is not None and guess is None and opt.tuned
         if warm:
-            kwargs = {"lam_x0": self._shifted_lam_x(self._lam_prev[0]),
-                      "lam_g0": self._shifted_lam_g(self._lam_prev[1])}
+            kwargs = {"lam_x0": _fit(self._shifted_lam_x(self._lam_prev[0]), n_z),
+                      "lam_g0": _fit(self._shifted_lam_g(self._lam_prev[1]), n_g)}
         lbx, ubx = self.bounds(state)
+        lbg, ubg = self.lbg, self.ubg
+        if rows:
+            lbx, ubx = np.r_[lbx, np.zeros(opt.horizon + 1)], np.r_[ubx, np.full(
+                opt.horizon + 1, np.inf)]
+            lbg, ubg = np.r_[lbg, np.zeros(opt.horizon + 1)], np.r_[ubg, np.full(
+                opt.horizon + 1, np.inf)]
         t0 = time.perf_counter()
         solver = problem.solver(warm)
-        sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **kwargs)
+        sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kwargs)
         stats = solver.stats()
         status = str(stats["return_status"])
         success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
@@ -759,8 +860,7 @@ class Planner:
             log.debug("Euler-Hessian solve: %s after %s iterations; exact retry", status,
                       stats.get("iter_count"))
             solver = problem.solver(warm, exact=True)
-            sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
-                         **kwargs)
+            sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kwargs)
             stats = solver.stats()
             status = str(stats["return_status"])
             success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
@@ -789,7 +889,15 @@ class Planner:
             self.adopt(z, (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()))
             plan = self._plan(problem, z, p, s_guess, True, status, elapsed, iterations,
                               float(sol["f"]))
+            if rows:
+                plan.violation = float(np.max(z[n_z - opt.horizon - 1:]))
+            # Stages 0 and 1 follow from the measured state: no plan can change them.
+            start = self._n_x + self._n_u
+            plan.edge_slack = float(np.max(z[start + 2:start + opt.horizon + 1]))
         plan.retried = retried
+        plan.mode = None if side is None else side.mode
+        if not plan.success and side is not None:
+            plan.violation = float("inf")  # not solved: its rows are not known to hold
         return plan
 
     def planned_states(self, state: Any) -> np.ndarray | None:
@@ -859,6 +967,7 @@ class Planner:
               success: bool, status: str, elapsed: float, iterations: int,
               cost: float) -> Plan:
         N = self.options.horizon
+        z = _fit(z, problem.nlp["x"].numel())  # a fallback may come from another NLP
         X = z[:self._n_x].reshape(N + 1, N_STATES)
         U = z[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS)
         s = s_guess + np.asarray(problem.ds_of(z, p)).ravel()
@@ -888,14 +997,14 @@ class Planner:
         X[-1] = np.asarray(self._step_numeric(X[-2], U[-1])).ravel()
         U = np.vstack([U[1:], U[-1:]])
         X[0] = state
-        slacks = z[self._n_x + self._n_u:].reshape(2, N + 1)
+        slacks = z[self._n_x + self._n_u:].reshape(-1, N + 1)  # 2 rows, 3 with racecraft
         return np.r_[X.ravel(), U.ravel(), _shift_rows(slacks.T).T.ravel()]
 
     def _shifted_lam_x(self, lam: np.ndarray) -> np.ndarray:
         N = self.options.horizon
         X = _shift_rows(lam[:self._n_x].reshape(N + 1, N_STATES))
         U = _shift_rows(lam[self._n_x:self._n_x + self._n_u].reshape(N, N_CONTROLS))
-        slacks = _shift_rows(lam[self._n_x + self._n_u:].reshape(2, N + 1).T).T
+        slacks = _shift_rows(lam[self._n_x + self._n_u:].reshape(-1, N + 1).T).T
         return np.r_[X.ravel(), U.ravel(), slacks.ravel()]
 
     def _shifted_lam_g(self, lam: np.ndarray) -> np.ndarray:
@@ -905,8 +1014,10 @@ class Planner:
         n_shooting = N * (N_STATES + 1)
         shooting = _shift_rows(lam[N_STATES + n_path:N_STATES + n_path + n_shooting]
                                .reshape(N, N_STATES + 1))
-        return np.r_[lam[:N_STATES], path.ravel(), shooting.ravel(),
-                     lam[N_STATES + n_path + n_shooting:]]
+        rest = lam[N_STATES + n_path + n_shooting:]  # the edge rows, then racecraft's
+        if rest.size > 2:  # the stage rows move on, the terminal row stays
+            rest = np.r_[rest[:2], _shift_rows(rest[2:-1, None]).ravel(), rest[-1:]]
+        return np.r_[lam[:N_STATES], path.ravel(), shooting.ravel(), rest]
 
     def _step_numeric(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return model(self.car).step(x, u, self.options.dt, self.options.substeps)

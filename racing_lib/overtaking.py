@@ -300,6 +300,10 @@ class OvertakingPlanner:
         """Failed solves of the plans that were applied."""
         return self.main.failures
 
+    def build_all(self) -> float:
+        """Build every NLP the planner may use now, not at first use; the seconds it took."""
+        return self.main.build_all()
+
     def close(self) -> None:
         """Stop the worker processes, if any."""
         if self._pool is not None:

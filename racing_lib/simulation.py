@@ -20,13 +20,16 @@ from tqdm.auto import tqdm
 
 from racing_lib.drafting import drag_factor
 from racing_lib.errors import InputError
+from racing_lib.forecast import driver_forecast, forecast_error
 from racing_lib.nmpc import NMPCOptions, Opponent, Planner, predict_along
 from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
 from racing_lib.params import DraftingParams, VehicleParams
+from racing_lib.racecraft import RacecraftPlanner
 from racing_lib.raceline import Raceline
 from racing_lib.safety import PlanCheck, SafetyOptions, car_corners, rectangles_overlap
+from racing_lib.sides import RacecraftOptions
 from racing_lib.track import Track
-from racing_lib.tracking import LineFollower
+from racing_lib.tracking import DefendingFollower, LineFollower
 from racing_lib.vehicle import model
 
 
@@ -112,6 +115,23 @@ def _over_the_edge(track: Track, state: np.ndarray, half_width: float, dt: float
                          s_guess=s_guess)
     left, right = track.room_at(s, n, keep=half_width)
     return bool(min(left, right) < -1e-6), s + state[3] * dt
+
+
+def corners_over_edge(track: Track, state: np.ndarray, car: VehicleParams, dt: float,
+                      s_guess: np.ndarray | None = None) -> tuple[bool, np.ndarray]:
+    """A track-limit violation counted with the car's four corners: any corner beyond an
+    edge (at body slip a corner reaches further out than the centre plus half the
+    width); and the corners' centreline arc lengths moved on by the car's speed over
+    ``dt`` [s], the next call's ``s_guess`` [m]."""
+    corners = car_corners(state, car.length, car.width)
+    s, n = track.project(corners[:, 0], corners[:, 1], iterations=6 if s_guess is None else 4,
+                         s_guess=s_guess)
+    left, right = track.room_at(s, n)
+    over = bool(min(np.min(left), np.min(right)) < -1e-6)
+    return over, np.asarray(s, dtype=float) + float(state[3]) * dt
+
+
+PREDICTIONS = ("line", "driver")
 
 
 def _count_laps(lap_times: list[float], lap_t0: float, s_log: list[float], t_now: float,
@@ -271,12 +291,16 @@ class OpponentSpec:
         speed_fraction: its target speed as a fraction of the raceline's [-].
         offset: the line it follows, this far left of the raceline [m].
         car: its parameters (default: the ego car's).
+        defend: it covers the inside before braking zones
+            (:class:`racing_lib.tracking.DefendingFollower`; default False: it holds
+            its line).
     """
 
     gap: float
     speed_fraction: float = 0.9
     offset: float = 0.0
     car: VehicleParams | None = None
+    defend: bool = False
 
 
 GRID_CLEARANCE = 3.0
@@ -397,6 +421,19 @@ def car_ahead(i: int, s: list[float], lateral: list[float], speeds: list[float],
     return best
 
 
+def car_alongside(i: int, s: list[float], lateral: list[float], cars: list[VehicleParams],
+                  reach: float = 3.0) -> bool:
+    """Whether another car overlaps car ``i`` along the raceline (centres closer than the
+    half lengths plus 1 m, ``s`` unwrapped [m]) within ``reach`` metres of its side."""
+    for j in range(len(s)):
+        if j == i:
+            continue
+        along = abs(s[j] - s[i]) < 0.5 * (cars[i].length + cars[j].length) + 1.0
+        if along and abs(lateral[j] - lateral[i]) < 0.5 * (cars[i].width + cars[j].width) + reach:
+            return True
+    return False
+
+
 @dataclass
 class RaceLog:
     """What a race recorded. Car 0 is the ego car; rows are control steps."""
@@ -453,6 +490,13 @@ class RaceLog:
             "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
             "realtime_factor": round(self.realtime_factor, 2),
             "side_switches": int(self.extra.get("side_switches", 0)),
+            # corners beyond an edge above; the centre closer than half a width here
+            "centre_track_limit_violations": int(self.extra.get(
+                "centre_track_limit_violations", 0)),
+            # applied plans that broke their racecraft rows; candidates dropped
+            "violating_plans": int(self.extra.get("violating_plans", 0)),
+            "dropped_candidates": int(self.extra.get("dropped_candidates", 0)),
+            "forecast_error": self.extra.get("forecast_error", {}),
         }
 
 
@@ -470,7 +514,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
          stop: Callable[[list[float]], bool] | None = None,
          planner: OvertakingPlanner | None = None,
          start_speed: float | None = None,
-         safety: SafetyOptions | None = None) -> RaceLog:
+         safety: SafetyOptions | None = None,
+         racecraft: RacecraftOptions | None = None, prediction: str = "line",
+         delay: bool = False) -> RaceLog:
     """The ego car (NMPC with Algorithm 1) against opponents driven by :class:`LineFollower`.
 
     Every car is the same model (each with its own parameters), integrated with
@@ -487,7 +533,19 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     and the plan drifts off the line to project where the ceiling is higher).
     ``safety``: check every plan before it is applied (:mod:`racing_lib.safety`, off by
     default); the check's time is in the solve times, and the steps on which the car
-    braked instead are ``log.extra["brake_steps"]``.
+    braked instead are ``log.extra["brake_steps"]``. ``racecraft``: the ego car's
+    Algorithm 1 is :class:`racing_lib.racecraft.RacecraftPlanner` with these settings
+    (default None: :class:`OvertakingPlanner`). ``prediction``: how the ego car forecasts
+    the opponents, ``"line"`` (along the raceline at their fraction of its speed,
+    :func:`predict_along`, the default) or ``"driver"`` (their own drivers run on their
+    own models, :func:`racing_lib.forecast.driver_forecast`); the forecasts' error one
+    horizon on is ``log.extra["forecast_error"]``. ``delay``: each control is applied
+    one step late, planned from the state the car is predicted to reach (the paper's
+    "send the first control at the end of the time slot"; default False).
+
+    Track-limit violations are counted with the ego car's four corners
+    (:func:`corners_over_edge`); ``log.extra["centre_track_limit_violations"]`` keeps the
+    older count (the centre closer than half the car's width to an edge).
 
     Raises:
         GridError: the cars do not fit on the lap (:func:`check_grid`), before any work.
@@ -497,20 +555,27 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     options = options or NMPCOptions()
     drafting_params = drafting_params or DraftingParams()
     ego_fraction = options.speed_margin if start_speed is None else start_speed
+    if prediction not in PREDICTIONS:
+        raise ValueError(f"race: prediction must be one of {PREDICTIONS}, got {prediction!r}")
     if not 0 < ego_fraction <= 1.5:
         raise ValueError(f"race: start_speed must be in (0, 1.5] of the raceline's speed, "
                          f"got {ego_fraction}")
     dt, N = options.dt, options.horizon
     build_t0 = time.perf_counter()
-    if planner is None:
+    if planner is None and racecraft is not None:
+        planner = RacecraftPlanner(line, track, car, options, overtaking, racecraft)
+    elif planner is None:
         planner = OvertakingPlanner(line, track, car, options, overtaking)
     # Opponents are predicted over the NMPC's horizon (and past it for the plan check), or
     # as far as Algorithm 1 looks for a side that closes, if that is further.
     check = None if safety is None else PlanCheck(car, dt, safety, line)
     extra = 0 if safety is None else SAFETY_PREDICTION_STEPS
-    n_predict = max(N + extra, int(np.ceil(planner.overtaking.closing_time / dt)))
-    planner.main.build_all()
+    rc = getattr(planner, "racecraft", None)
+    n_predict = max(N + extra, int(np.ceil(planner.overtaking.closing_time / dt)),
+                    0 if rc is None else int(np.ceil(rc.side_lookahead / dt)))
+    planner.build_all()
     build_s = time.perf_counter() - build_t0
+    ego_step = model(car).step_function(dt, options.substeps)  # the planner's model
     wall_t0 = time.perf_counter()  # the race itself, for the real-time factor
     cars = [car] + [spec.car or car for spec in opponents]
     plants = [model(c).step_function(dt, plant_substeps) for c in cars]
@@ -520,7 +585,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     for i, plant in enumerate(plants):
         groups.setdefault(id(plant), []).append(i)
     batched = [(plants[idx[0]].map(len(idx)), idx) for idx in groups.values()]
-    drivers = [None] + [LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
+    drivers = [None] + [DefendingFollower(line, cars[i + 1], track, spec.offset,
+                                          spec.speed_fraction) if spec.defend
+                        else LineFollower(line, cars[i + 1], spec.offset, spec.speed_fraction)
                         for i, spec in enumerate(opponents)]
     x = [start_state(line, start_s, speed=ego_fraction * float(line.speed_at(start_s)))]
     s_now = [start_s]
@@ -551,29 +618,49 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     bar = tqdm(total=round(laps * line.length), desc="race", unit="m", disable=not progress,
                leave=False)
     bar_at = 0
+    predicted: list[list[np.ndarray]] = [[] for _ in cars[1:]]  # forecasts, N steps on
+    violating = edge_slack_steps = centre_violations = 0
+    u_pending = None  # with delay: the control planned for the coming step
+    lag = int(delay)  # the plan starts this many steps from now
+    tol = (racecraft or RacecraftOptions()).feasibility_tol
+    corner_guess = None
     for k in range(steps):
         # The ego car: what it sees, the tow it will feel, Algorithm 1.
         now = np.array(x)
         lateral = np.asarray(line.lateral_error(now[:, 0], now[:, 1], np.array(s_now))).tolist()
         speeds = np.hypot(now[:, 3], now[:, 4]).tolist()
-        seen = []
+        if prediction == "driver" and n_cars > 1:
+            forecasts = driver_forecast(
+                line, drivers[1:], plants[1:], cars[1:], now[1:], np.array(s_now[1:]),
+                np.array([u[0] for u in u_prev[1:]]), n_predict + lag, dt,
+                (car_ahead, car_alongside),
+                _ego_path(line, planner, x[0], s_now[0]))
+        else:
+            forecasts = [predict_along(line, s_now[i], lateral[i], speeds[i],
+                                       n_predict + lag, dt) for i in range(1, n_cars)]
         for i in range(1, n_cars):
-            xi = x[i]
-            seen.append(Opponent(xi[0], xi[1], xi[2], speeds[i], cars[i].length,
-                                 cars[i].width,
-                                 predict_along(line, s_now[i], lateral[i], speeds[i],
-                                               n_predict, dt)))
+            predicted[i - 1].append(np.asarray(forecasts[i - 1][N, :3]))
+        seen = [Opponent(*f[lag, :3], float(f[lag, 3]), cars[i].length, cars[i].width,
+                         f[lag:], s=s_now[i] + lag * speeds[i] * dt)
+                for i, f in enumerate(forecasts, start=1)]
+        x_plan, s_plan, u_plan = x[0], float(np.mod(s_now[0], line.length)), u_prev[0]
+        if delay:
+            # Plan from where the car will be when this plan's first control starts.
+            u_pending = u_prev[0] if u_pending is None else u_pending
+            x_plan = np.asarray(ego_step(x[0], u_pending, 1.0)).ravel()
+            s_plan = float(np.mod(s_now[0] + speeds[0] * dt, line.length))
+            u_plan = u_pending
         alpha_plan = None
-        X = planner.main.planned_states(x[0]) if drafting and seen else None
+        X = planner.main.planned_states(x_plan) if drafting and seen else None
         if X is not None:
-            forecasts = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
-            alpha_plan = tow_factors(X[:N], forecasts, car.length, drafting_params)
+            fc = np.stack([o.forecast(N, dt)[:N] for o in seen], axis=1)
+            alpha_plan = tow_factors(X[:N], fc, car.length, drafting_params)
         t0 = time.perf_counter()
         verify = None
         if check is not None and seen:
             verify = partial(check.verified, opponents=seen, extra_steps=extra)
-        decision = planner.step(x[0], float(np.mod(s_now[0], line.length)), u_prev[0], seen,
-                                alpha_cd=alpha_plan, verify=verify)
+        decision = planner.step(x_plan, s_plan, u_plan, seen, alpha_cd=alpha_plan,
+                                verify=verify)
         solve_s.append(time.perf_counter() - t0)
         plan = decision.plan
         success.append(plan.success)
@@ -582,15 +669,20 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
+        violating += plan.violation > tol
+        edge_slack_steps += bool(plan.success and _edge_slack(planner.main, plan) > 0.01)
         u_ego = plan.u if plan.success or k > 0 else np.zeros(2)
         if check is not None and not decision.verified:
             u_ego, braked = check.fallback(x[0], u_ego, seen)
             brake_steps += braked
+        if delay:
+            u_ego, u_pending = u_pending, u_ego
         u = [u_ego]
         for i in range(1, n_cars):
             u.append(drivers[i].control(x[i], float(np.mod(s_now[i], line.length)),
                                         float(u_prev[i][0]), dt,
-                                        ahead=car_ahead(i, s_now, lateral, speeds, cars)))
+                                        ahead=car_ahead(i, s_now, lateral, speeds, cars),
+                                        alongside=car_alongside(i, s_now, lateral, cars)))
         # Physics: everyone moves, with the tow of the car ahead.
         a_cd = np.ones(n_cars)
         if drafting and n_cars > 1:
@@ -612,6 +704,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         x, u_prev = x_next, u
         # Bookkeeping: track limits (ego), collisions, order changes, laps.
         over, edge_guess = _over_the_edge(track, x[0], half, dt, edge_guess)
+        centre_violations += over
+        over, corner_guess = corners_over_edge(track, x[0], car, dt, corner_guess)
         violations += over
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
@@ -655,7 +749,45 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    passed_by=passed_by, wall_s=time.perf_counter() - wall_t0,
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,
                           "line_length": line.length, "recoveries": recoveries,
-                          "brake_steps": brake_steps})
+                          "brake_steps": brake_steps,
+                          "centre_track_limit_violations": centre_violations,
+                          "violating_plans": violating, "edge_slack_steps": edge_slack_steps,
+                          "dropped_candidates": int(getattr(planner, "dropped", 0)),
+                          "forecast_error": _forecast_errors(predicted, states[1:], N)})
+
+
+def _ego_path(line: Raceline, planner: OvertakingPlanner, state: np.ndarray, s: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The ego car's last plan as the opponents' drivers see it: (s [m], lateral [m],
+    speed [m/s]) per stage; None before the first plan."""
+    X = planner.main.planned_states(state)
+    if X is None:
+        return None
+    along = np.r_[0.0, np.cumsum(np.hypot(np.diff(X[:, 0]), np.diff(X[:, 1])))]
+    s_plan = np.asarray(line.project(X[:, 0], X[:, 1], iterations=3, s_guess=s + along))
+    s_plan = s_plan + np.round((s + along - s_plan) / line.length) * line.length
+    return (s_plan, np.asarray(line.lateral_error(X[:, 0], X[:, 1], s_plan)),
+            np.hypot(X[:, 3], X[:, 4]))
+
+
+def _edge_slack(planner: Planner, plan: Any) -> float:
+    """The largest track-limit slack of an applied plan [m] (0: inside its limits)."""
+    z = planner.warm_start()[0]
+    if z is None:
+        return 0.0
+    N = planner.options.horizon
+    start = planner._n_x + planner._n_u
+    return float(np.max(z[start:start + N + 1]))
+
+
+def _forecast_errors(predicted: list[list[np.ndarray]], states: list[list[np.ndarray]],
+                     lead: int) -> dict[str, float]:
+    """The worst of every opponent's :func:`racing_lib.forecast.forecast_error`."""
+    errors = [forecast_error(np.array(p), np.array(st), lead)
+              for p, st in zip(predicted, states, strict=True) if len(p)]
+    if not errors:
+        return {}
+    return {key: round(max(e[key] for e in errors), 3) for key in errors[0]}
 
 
 def seeded_opponents(count: int, seed: int = 0, first_gap: float = 40.0,
@@ -682,6 +814,7 @@ class OvertakeScenario:
     gap: float  # the opponent's head start along the raceline [m]
     speed_fraction: float  # the opponent's speed as a fraction of the raceline's [-]
     offset: float  # the opponent's line, left of the raceline [m]
+    defend: bool = False  # it covers the inside before braking zones
 
 
 def overtake_scenarios(count: int, line: Raceline, seed: int = 0) -> list[OvertakeScenario]:
@@ -695,18 +828,37 @@ def overtake_scenarios(count: int, line: Raceline, seed: int = 0) -> list[Overta
             for _ in range(count)]
 
 
+RACING_SPEED_FRACTION = 0.97
+"""The racing opponent's speed as a fraction of the raceline's: the ego planner's speed
+ceiling (``NMPCOptions.speed_margin``), so the two cars are equally fast."""
+
+
+def racing_scenario(line: Raceline, seed: int = 0) -> OvertakeScenario:
+    """A reproducible scenario against an opponent that races: as fast as the ego car
+    (:data:`RACING_SPEED_FRACTION`) and covering the inside before braking zones, on the
+    raceline, 20 to 60 m ahead, anywhere on the lap."""
+    rng = np.random.default_rng([seed, 1])
+    return OvertakeScenario(start_s=float(rng.uniform(0.0, line.length)),
+                            gap=float(rng.uniform(20.0, 60.0)),
+                            speed_fraction=RACING_SPEED_FRACTION, offset=0.0, defend=True)
+
+
 def run_overtake(line: Raceline, track: Track, car: VehicleParams,
                  scenario: OvertakeScenario, options: NMPCOptions | None = None,
                  overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
-                 clear: float = 10.0, safety: SafetyOptions | None = None) -> dict[str, Any]:
+                 clear: float = 10.0, safety: SafetyOptions | None = None,
+                 racecraft: RacecraftOptions | None = None, prediction: str = "line",
+                 delay: bool = False) -> dict[str, Any]:
     """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
     or ``max_time`` [s] is up; the manoeuvre's record (with ``safety``, the plan check of
-    :func:`race`, also its ``brake_steps``)."""
+    :func:`race`, also its ``brake_steps``). ``racecraft``, ``prediction``, ``delay``: as
+    for :func:`race`."""
     log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
-                                               scenario.offset)],
+                                               scenario.offset, defend=scenario.defend)],
                laps=100, options=options or NMPCOptions(max_opponents=1),
                overtaking=overtaking, start_s=scenario.start_s, max_time=max_time,
-               stop=lambda s: s[0] - s[1] > clear, safety=safety)
+               stop=lambda s: s[0] - s[1] > clear, safety=safety, racecraft=racecraft,
+               prediction=prediction, delay=delay)
     ahead = log.s[0] - log.s[1]
     done = bool(ahead[-1] > clear)
     summary = log.summary()
@@ -716,6 +868,9 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "track_limit_violations": summary["track_limit_violations"],
             "solver_failures": summary["solver_failures"],
             "side_switches": summary["side_switches"],
+            "centre_track_limit_violations": summary["centre_track_limit_violations"],
+            "violating_plans": summary["violating_plans"],
+            "forecast_error": summary["forecast_error"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
             "log": log} | ({} if safety is None
                            else {"brake_steps": int(log.extra["brake_steps"])})

@@ -106,12 +106,15 @@ class LineFollower:
         return self.speed_fraction * float(np.min(self.line.speed_at(ahead)))
 
     def control(self, state: Any, s: float, previous_delta: float, dt: float,
-                ahead: tuple[float, float] | None = None) -> np.ndarray:
+                ahead: tuple[float, float] | None = None,
+                alongside: bool = False) -> np.ndarray:
         """Inputs [delta, D] at ``state`` whose raceline arc length is ``s``.
 
         ``ahead``: (gap [m], speed [m/s]) of the nearest car ahead in the driver's lane,
         gap bumper to bumper. The driver keeps its line and does not pass: it holds
         ``min_gap + time_gap * speed`` behind (a plain adaptive cruise control).
+        ``alongside``: another car overlaps it along the track (this driver holds its
+        line anyway; :class:`DefendingFollower` then makes no move).
         """
         g = self.gains
         speed = float(np.hypot(state[3], state[4]))
@@ -125,3 +128,63 @@ class LineFollower:
             v_target = min(v_target, v_ahead + g.gap_gain * (gap - g.min_gap
                                                              - g.time_gap * speed))
         return np.array([delta, speed_command(speed, v_target, g)])
+
+
+class DefendingFollower(LineFollower):
+    """A :class:`LineFollower` that races: before a braking zone it moves to the inside of
+    the corner, as a leader covers the inside line against a pass (ours).
+
+    A braking zone is ahead when the raceline's speed within ``preview`` seconds at the
+    driver's speed falls below ``1 - drop`` of its speed here; the inside is the side
+    the raceline turns to at its slowest point there. The driver's offset then moves
+    towards ``defend_offset`` metres to that side of its own line (kept ``edge_keep``
+    metres plus half the car's width from the edge), at ``lateral_rate`` m/s, and back
+    to its own line afterwards. It makes no move while another car is alongside.
+
+    Args:
+        line, car, offset, speed_fraction, gains: as for :class:`LineFollower`.
+        track: the track, for the room to its edges.
+        defend_offset: how far it moves to the inside [m] (default 2).
+        preview: how far ahead it looks for a braking zone [s] (default 2).
+        drop: the speed drop that makes a braking zone [-] (default 0.1).
+        lateral_rate: how fast its offset moves [m/s] (default 1.5).
+        edge_keep: room kept to the edge beyond half the car's width [m] (default 0.5).
+    """
+
+    def __init__(self, line: Raceline, car: VehicleParams, track: Any, offset: float = 0.0,
+                 speed_fraction: float = 1.0, gains: TrackingGains | None = None,
+                 defend_offset: float = 2.0, preview: float = 2.0, drop: float = 0.1,
+                 lateral_rate: float = 1.5, edge_keep: float = 0.5):
+        super().__init__(line, car, offset, speed_fraction, gains)
+        if defend_offset < 0 or preview <= 0 or not 0 < drop < 1 or lateral_rate <= 0:
+            raise ValueError("DefendingFollower: defend_offset >= 0, preview > 0, "
+                             "0 < drop < 1 and lateral_rate > 0 needed")
+        self.track, self.home = track, float(offset)
+        self.defend_offset, self.preview, self.drop = defend_offset, preview, drop
+        self.lateral_rate, self.edge_keep = lateral_rate, edge_keep
+
+    def wanted_offset(self, s: float, speed: float) -> float:
+        """The offset it moves towards at arc length s [m] and ``speed`` [m/s]."""
+        ahead = s + np.linspace(0.0, max(self.preview * speed, 1.0), 16)
+        v = self.line.speed_at(ahead)
+        if float(np.min(v)) >= (1.0 - self.drop) * float(v[0]):
+            return self.home
+        apex = float(ahead[int(np.argmin(v))])
+        inside = 1.0 if float(self.line.curvature_at(apex)) > 0 else -1.0
+        want = self.home + inside * self.defend_offset
+        point = self.line.position(s)
+        left, right = self.track.room(float(point[0]), float(point[1]),
+                                      keep=0.5 * self.car.width + self.edge_keep)
+        return float(np.clip(want, -float(right), float(left)))
+
+    def control(self, state: Any, s: float, previous_delta: float, dt: float,
+                ahead: tuple[float, float] | None = None,
+                alongside: bool = False) -> np.ndarray:
+        """:meth:`LineFollower.control`, after the offset's move (none while a car is
+        ``alongside``: a defender does not move into a car beside it)."""
+        if not alongside:
+            speed = float(np.hypot(state[3], state[4]))
+            step = self.lateral_rate * dt
+            move = self.wanted_offset(s, speed) - self.offset
+            self.offset += float(np.clip(move, -step, step))
+        return super().control(state, s, previous_delta, dt, ahead)

@@ -1,0 +1,284 @@
+"""Algorithm 1 with its side as constraints: three candidates, checked, one applied (ours).
+
+The paper's Algorithm 1 (Sec. IV-B.1; :mod:`racing_lib.overtaking`) optimises a plan
+towards each side of the target and keeps the cheaper; the side is only the initial
+trajectory. Here every candidate carries the rows of :mod:`racing_lib.sides`: pass on
+the left, pass on the right, or follow behind, each with the terminal safe set. Every
+control step, with a target in the vicinity (T_d, as in Algorithm 1):
+
+1. With a stored mode for the same target, that candidate alone is solved, warm-started
+   from its own previous plan. If it meets its rows it is applied.
+2. Otherwise all three are solved from their initial trajectories (pure pursuit towards
+   X_t + d or X_t - d, and a follower that keeps the gap), in worker processes with
+   ``OvertakingOptions.parallel``. A candidate that did not converge or whose slack
+   exceeds ``RacecraftOptions.feasibility_tol`` is dropped (counted in
+   :attr:`RacecraftPlanner.dropped`); the cheapest of the rest is applied and its mode
+   stored. A stored "follow" is decided afresh every ``reconsider`` steps, so that the
+   car pulls out when a side opens.
+3. If every candidate is dropped, the one that breaks its rows least is applied and
+   counted (:attr:`RacecraftPlanner.violating`); with none converged, the main
+   planner's plan is (its failures are counted as ever).
+
+With no target near, the main planner plans without rows, as in Algorithm 1.
+
+    planner = RacecraftPlanner(line, track, car, NMPCOptions(max_opponents=1))
+    decision = planner.step(state, s, u_prev, opponents)   # plan
+    u = decision.plan.u                                     # step the car with it
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from racing_lib.costs import to_frame
+from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner, SideTarget
+from racing_lib.overtaking import (
+    Decision,
+    OvertakingOptions,
+    OvertakingPlanner,
+    closed_sides,
+    closest_in_vicinity,
+)
+from racing_lib.params import VehicleParams
+from racing_lib.raceline import Raceline
+from racing_lib.sides import MODES, RacecraftOptions
+from racing_lib.track import Track
+from racing_lib.tracking import LineFollower
+from racing_lib.vehicle import N_CONTROLS, N_STATES, model
+
+
+def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
+                      line: Raceline, car: VehicleParams, options: NMPCOptions,
+                      s0: float) -> np.ndarray:
+    """The follow candidate's initial trajectory (the planner's ``z`` layout): the
+    raceline driver of :mod:`racing_lib.tracking` at the car's lateral offset, at the
+    planner's speed ceiling, keeping its gap to the target's forecast."""
+    N, dt = options.horizon, options.dt
+    forecast = target.forecast(N, dt)
+    offset = float(line.lateral_error(state[0], state[1], s0))
+    driver = LineFollower(line, car, offset=offset,
+                          speed_fraction=min(options.speed_margin, 1.2))
+    step = model(car).step_function(dt, options.substeps)
+    X = np.empty((N + 1, N_STATES))
+    U = np.empty((N, N_CONTROLS))
+    X[0] = state
+    delta, s = float(u_prev[0]), float(s0)
+    half = 0.5 * (target.length + car.length)
+    for k in range(N):
+        x = X[k]
+        dx, _ = to_frame(x[0], x[1], *forecast[k, :3])
+        U[k] = driver.control(x, s, delta, dt, ahead=(-dx - half, float(forecast[k, 3])))
+        delta = float(U[k, 0])
+        X[k + 1] = np.asarray(step(x, U[k], 1.0)).ravel()
+        s += float(np.hypot(x[3], x[4])) * dt
+    return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (N + 1))]
+
+
+@dataclass
+class _Outcome:
+    plan: Plan
+    z: np.ndarray | None
+    lam: Any
+
+
+_WORKER: dict[str, Planner] = {}
+
+
+def _worker_init(line: Raceline, track: Track, car: VehicleParams, options: NMPCOptions,
+                 racecraft: RacecraftOptions) -> None:
+    _WORKER["planner"] = Planner(line, track, car, options, racecraft=racecraft)
+
+
+def _worker_solve(args: tuple[Any, ...]) -> tuple[Plan, np.ndarray | None, Any]:
+    planner = _WORKER["planner"]
+    planner.reset()
+    plan = planner.solve(*args)
+    return (plan, *planner.warm_start())
+
+
+class RacecraftPlanner(OvertakingPlanner):
+    """Algorithm 1 with the racecraft rows: :meth:`step` once per control step.
+
+    Args:
+        line, track, car, options, overtaking: as for
+            :class:`~racing_lib.overtaking.OvertakingPlanner` (``closing_time`` and
+            ``commit_time`` are not used: the rows keep the side).
+        racecraft: the rows' settings (default :class:`racing_lib.sides.RacecraftOptions`).
+
+    Counters: ``dropped`` (candidates that broke their rows or did not converge),
+    ``violating`` (applied plans that broke their own rows), ``switches`` (changes of
+    side for the same target).
+    """
+
+    def __init__(self, line: Raceline, track: Track, car: VehicleParams,
+                 options: NMPCOptions | None = None,
+                 overtaking: OvertakingOptions | None = None,
+                 racecraft: RacecraftOptions | None = None):
+        super().__init__(line, track, car, options, overtaking)
+        self.racecraft = racecraft or RacecraftOptions()
+        self.dropped = 0
+        self.violating = 0
+        self._since_decision = 0  # steps since the candidates were last all solved
+
+    def _candidate_planner(self, side: str) -> Planner:
+        if not self._candidates:
+            first = Planner(self.line, self.track, self.car, self.options,
+                            racecraft=self.racecraft)
+            self._candidates[MODES[0]] = first
+        if side not in self._candidates:
+            self._candidates[side] = Planner(self.line, self.track, self.car, self.options,
+                                             share=self._candidates[MODES[0]],
+                                             racecraft=self.racecraft)
+        return self._candidates[side]
+
+    def _solve_modes(self, modes: tuple[str, ...], args: dict[str, tuple[Any, ...]],
+                     keep: str | None = None) -> dict[str, _Outcome]:
+        """Solve each mode's candidate. ``keep``'s planner continues from its own warm
+        start (its guess is None), in this process; the others start afresh from their
+        guesses, in the worker processes with ``OvertakingOptions.parallel``."""
+        results: dict[str, _Outcome] = {}
+        pooled = [m for m in modes if m != keep] if self.overtaking.parallel else []
+        futures: dict[str, Future] = {}
+        if len(pooled) > 1:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    len(MODES), initializer=_worker_init,
+                    initargs=(self.line, self.track, self.car, self.options,
+                              self.racecraft))
+            futures = {m: self._pool.submit(_worker_solve, args[m]) for m in pooled}
+        for m in modes:
+            if m in futures:
+                continue
+            planner = self._candidate_planner(m)
+            if m != keep:
+                planner.reset()
+            plan = planner.solve(*args[m])
+            results[m] = _Outcome(plan, *planner.warm_start())
+        for m, f in futures.items():  # each continues from its own plan next time
+            results[m] = _Outcome(*f.result())
+            self._candidate_planner(m).adopt(results[m].z, results[m].lam)
+        return results
+
+    def build_all(self) -> float:
+        """Build the main planner's NLPs and the candidates' (with their rows) now; the
+        seconds it took (compiled ones are cached by their source)."""
+        return self.main.build_all() + self._candidate_planner(MODES[0]).build_all()
+
+    def _record(self, direction: str) -> None:
+        # A switch is a change between left and right for the same target; following in
+        # between does not reset the side it left.
+        if direction not in ("left", "right"):
+            return
+        if self._last_direction in ("left", "right") and direction != self._last_direction:
+            self.switches += 1
+        self._last_direction = direction
+
+    def _meets(self, plan: Plan) -> bool:
+        tol = self.racecraft.feasibility_tol
+        return plan.success and plan.violation <= tol and plan.edge_slack <= tol
+
+    def _guess(self, mode: str, state: np.ndarray, u_prev: np.ndarray, target: Opponent,
+               s0: float) -> np.ndarray:
+        if mode == "follow":
+            return follow_trajectory(state, u_prev, target, self.line, self.car,
+                                     self.options, s0)
+        return self._pursuit(state, u_prev, target, mode, s0)
+
+    def step(self, state: Any, s0: float, u_prev: Any, opponents: list[Opponent],
+             ids: list[int] | None = None, alpha_cd: Any = None, verify: Any = None
+             ) -> Decision:
+        """One control step (see the module's text); ``verify`` is not used (the rows and
+        the terminal safe set are the check) and must be None."""
+        if verify is not None:
+            raise ValueError("RacecraftPlanner.step: the rows are the check; verify must "
+                             "be None")
+        state = np.asarray(state, dtype=float).ravel()
+        u_prev = np.asarray(u_prev, dtype=float).ravel()
+        ids = list(range(len(opponents))) if ids is None else list(ids)
+        seen = self.in_view(state, opponents)
+        in_view = [opponents[i] for i in seen]
+        near = None
+        if in_view:
+            planned = self.main.planned_states(state)
+            if planned is None:
+                planned = self.main.states_of(self.main.initial_guess(state, s0, u_prev))
+            near = closest_in_vicinity(planned[:self.options.horizon, :2], in_view,
+                                       self.options.dt, self.overtaking.vicinity)
+        if near is None:
+            self.memory.clear()
+            self._last_target = None
+            plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+            return Decision(plan, None, "straight", {}, False)
+        target_id = ids[seen[near]]
+        if target_id != self._last_target or not self.overtaking.memory:
+            self.memory.clear()
+            if target_id != self._last_target:
+                self._last_direction = None
+        self._last_target = target_id
+        stored = self.memory.get(target_id)
+        self._since_decision += 1
+        closed = self._closed(state, in_view[near])
+        if stored in closed:
+            stored = None
+        if stored is not None and self._since_decision < self.racecraft.reconsider:
+            planner = self._candidate_planner(stored)
+            plan = planner.solve(state, s0, u_prev, in_view, alpha_cd,
+                                 side=SideTarget(stored, near))
+            if self._meets(plan):
+                self.main.adopt(*planner.warm_start())
+                self._record(stored)
+                return Decision(plan, seen[near], stored, {stored: plan}, True)
+            stored = None  # it broke its rows: decide afresh, without it
+        return self._decide_afresh(state, s0, u_prev, in_view, seen, near, target_id,
+                                   alpha_cd, stored, closed)
+
+    def _closed(self, state: np.ndarray, target: Opponent) -> set[str]:
+        """The sides of ``target`` that close within ``side_lookahead`` while the ego car
+        is still behind it (alongside, its side is kept: the rows let it drop back)."""
+        rc = self.racecraft
+        dx, _ = to_frame(state[0], state[1], target.x, target.y, target.phi)
+        if dx > -rc.overlap_length(self.car.length, target.length):
+            return set()
+        return closed_sides(target, self.track, self.car.width, rc.side_lookahead,
+                            self.options.dt, rc.side_room_margin)
+
+    def _decide_afresh(self, state: np.ndarray, s0: float, u_prev: np.ndarray,
+                       in_view: list[Opponent], seen: list[int], near: int, target_id: int,
+                       alpha_cd: Any, stored: str | None, closed: set[str]) -> Decision:
+        """The candidates of the open modes; the stored mode (if any) continues from its
+        own plan and is kept unless another is cheaper by ``switch_margin``."""
+        target = in_view[near]
+        modes = tuple(m for m in MODES if m not in closed)
+        args = {m: (state, s0, u_prev, in_view, alpha_cd,
+                    None if m == stored else self._guess(m, state, u_prev, target, s0),
+                    SideTarget(m, near))
+                for m in modes}
+        results = self._solve_modes(modes, args, keep=stored)
+        plans = {m: r.plan for m, r in results.items()}
+        good = [m for m in modes if self._meets(plans[m])]
+        self.dropped += len(modes) - len(good)
+        self._since_decision = 0
+        distinct = all(m in good for m in ("left", "right")) and not np.allclose(
+            plans["left"].states[:, :2], plans["right"].states[:, :2], atol=0.5)
+        if good:
+            best = min(good, key=lambda m: plans[m].cost)
+            margin = self.racecraft.switch_margin
+            if stored in good and plans[stored].cost <= plans[best].cost + margin:
+                best = stored
+        else:
+            solved = [m for m in modes if plans[m].success]
+            if not solved:
+                plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+                return Decision(plan, seen[near], "straight", plans, False)
+            best = min(solved, key=lambda m: plans[m].violation + plans[m].edge_slack)
+            self.violating += 1
+        chosen = results[best]
+        self.main.adopt(chosen.z, chosen.lam)
+        self.memory = {target_id: best} if good and self.overtaking.memory else {}
+        self._record(best)
+        return Decision(plans[best], seen[near], best, plans, best == stored,
+                        distinct=distinct, verified=bool(good))

@@ -1,0 +1,186 @@
+"""Racecraft as constraints: the side of a pass, following, and a terminal safe set (ours).
+
+Algorithm 1 (paper Sec. IV-B.1) chooses a side of the target and hands the NMPC an
+initial trajectory on it; nothing in the NLP keeps the plan there, and the soft keep-out
+wall of :func:`racing_lib.costs.keep_out` has zero slope at its edge, so a converged plan
+may cross behind the target's tail or accept a little contact. Here each candidate of
+Algorithm 1 gets rows of its own, in the raceline's Frenet frame (s along it, n to its
+left), with the ego car at (s_e, n_e) and the target's forecast at (s_o, n_o) per stage:
+
+    Delta s = s_e - s_o,   Delta n = n_e - n_o,
+    beta(Delta s) = c max(|Delta s| - L_o, 0)^2                   (the gate)
+
+    left:    Delta n + beta(Delta s) >= w_side
+    right:  -Delta n + beta(Delta s) >= w_side
+    follow: -Delta s - tau_f v_e    >= L_o
+
+with L_o = (l_e + l_o) / 2 + ``length_margin`` the overlap length along the track and
+w_side = (w_e + w_o) / 2 + ``side_clearance`` the side-by-side distance. The gate opens
+the side rows only while the cars overlap along the track: 3 m further apart the lateral
+freedom is c 9 m. max(., 0) and |.| are rounded, so every row is smooth.
+
+The terminal safe set asks the same of the plan's last state after a brake to the
+target's speed: with closing speed c_N = max(v_e,N - v_o,N, 0) and the car's braking
+deceleration a_b, the ego car closes d_b = c_N^2 / (2 a_b) more, and the row of its mode
+must hold at Delta s_N + d_b too (a car beside the target is safe where it is; a car
+behind it in its lane must be able to stay behind).
+
+Every row has a slack sigma_k >= 0 with the exact (L1) penalty ``penalty`` sigma_k in the
+cost: above the rows' largest multiplier, a plan that meets the rows costs less than any
+plan that does not (Nocedal and Wright, Numerical Optimization, Thm. 17.3). A candidate
+whose slack exceeds ``feasibility_tol`` did not meet its rows and is dropped, and so is
+one that leaves the track (a track-limit slack above that tolerance from its third stage
+on): a side too narrow for the car is no side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from racing_lib._ops import ops_for
+
+MODES = ("left", "right", "follow")
+"""Algorithm 1's candidates with racecraft rows: pass on either side, or stay behind."""
+
+# Row coefficients per mode: (c_side, sign of Delta n, c_follow).
+_MODE_COEFFICIENTS = {"left": (1.0, 1.0, 0.0), "right": (1.0, -1.0, 0.0),
+                      "follow": (0.0, 0.0, 1.0)}
+SMOOTH = 0.05  # m, rounding of |.| and max(., 0) in the rows
+N_TARGET_SCALARS = 7  # c_side, sign, c_follow, w_side, L_o, v_o at N, a_b
+
+
+@dataclass(frozen=True)
+class RacecraftOptions:
+    """Settings of the racecraft rows (ours, not the paper's).
+
+    Attributes:
+        side_clearance: room kept between the two cars' sides when alongside [m]
+            (default 0.5).
+        length_margin: the overlap length is the two half lengths plus this [m]
+            (default 1.0).
+        gate_rate: c of the gate beta [1/m] (default 2: 3 m clear of the overlap the
+            row leaves 18 m of lateral room).
+        follow_time_gap: tau_f, the follow gap's growth with speed [s] (default 0.2).
+        brake_fraction: the share of the car's straight-line braking the terminal set
+            counts on [-] (default 0.6: the rest of the tyres' grip keeps cornering).
+        penalty: weight of the L1 slack of every row, per metre (default 1e4).
+        feasibility_tol: a candidate whose largest slack exceeds this did not meet its
+            rows [m] (default 0.02).
+        reconsider: steps after which a stored mode is decided afresh (default 5).
+        switch_margin: a fresh decision keeps the stored mode unless another is cheaper
+            by more than this (default 0.5, in cost units: about 0.5 m of progress).
+        side_lookahead: a side is closed when, within this time of the target's forecast,
+            the room between its flank and that edge is less than the ego car's width
+            plus ``side_room_margin`` [s] (default 2; the forecast must reach this far).
+            A closed side is no candidate while the ego car is still behind the target.
+        side_room_margin: see ``side_lookahead`` [m] (default 0.5).
+
+    Example:
+        >>> RacecraftOptions().side_width(1.93, 1.93)
+        2.43
+    """
+
+    side_clearance: float = 0.5
+    length_margin: float = 1.0
+    gate_rate: float = 2.0
+    follow_time_gap: float = 0.2
+    brake_fraction: float = 0.6
+    penalty: float = 1e4
+    feasibility_tol: float = 0.02
+    reconsider: int = 5
+    switch_margin: float = 0.5
+    side_lookahead: float = 2.0
+    side_room_margin: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",
+                     "side_room_margin"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
+                                 f"got {getattr(self, name)}")
+        for name in ("gate_rate", "penalty", "feasibility_tol"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RacecraftOptions.{name} must be positive, "
+                                 f"got {getattr(self, name)}")
+        if not 0 < self.brake_fraction <= 1:
+            raise ValueError(f"RacecraftOptions.brake_fraction must be in (0, 1], "
+                             f"got {self.brake_fraction}")
+        if self.switch_margin < 0:
+            raise ValueError(f"RacecraftOptions.switch_margin must be >= 0, "
+                             f"got {self.switch_margin}")
+        if self.reconsider < 1:
+            raise ValueError(f"RacecraftOptions.reconsider must be >= 1, got {self.reconsider}")
+
+    def side_width(self, ego_width: float, width: float) -> float:
+        """w_side: centre-to-centre distance across the track when alongside [m]."""
+        return round(0.5 * (ego_width + width) + self.side_clearance, 12)
+
+    def overlap_length(self, ego_length: float, length: float) -> float:
+        """L_o: centre-to-centre distance along the track below which the cars overlap [m]."""
+        return round(0.5 * (ego_length + length) + self.length_margin, 12)
+
+
+def _soft_plus(z: Any) -> Any:
+    op = ops_for(z)
+    return 0.5 * (z + op.sqrt(z**2 + SMOOTH**2))
+
+
+def gate(delta_s: Any, overlap: Any, rate: float) -> Any:
+    """beta(Delta s): 0 while the cars overlap along the track, growing quadratically
+    beyond [m]."""
+    op = ops_for(delta_s, overlap)
+    return rate * _soft_plus(op.sqrt(delta_s**2 + SMOOTH**2) - overlap) ** 2
+
+
+def row(delta_s: Any, delta_n: Any, speed: Any, scalars: Any, options: RacecraftOptions
+        ) -> Any:
+    """The value of one stage's row (>= 0 when met) for the mode coded in ``scalars``
+    (:func:`mode_scalars`): Delta s, Delta n [m], the ego car's speed [m/s]."""
+    c_side, sign, c_follow, w_side, overlap = (scalars[i] for i in range(5))
+    side = sign * delta_n + gate(delta_s, overlap, options.gate_rate) - w_side
+    follow = -delta_s - options.follow_time_gap * speed - overlap
+    return c_side * side + c_follow * follow
+
+
+def terminal_row(delta_s: Any, delta_n: Any, speed: Any, scalars: Any,
+                 options: RacecraftOptions) -> Any:
+    """The row at the plan's last stage after a brake to the target's speed: the mode's
+    row at Delta s + d_b, d_b = max(v_e - v_o, 0)^2 / (2 a_b), with the target's speed
+    in the follow gap."""
+    v_target, decel = scalars[5], scalars[6]
+    closing = _soft_plus(speed - v_target)
+    braked = delta_s + closing**2 / (2.0 * decel)
+    return row(braked, delta_n, v_target, scalars, options)
+
+
+def mode_scalars(mode: str, ego_size: tuple[float, float], size: tuple[float, float],
+                 v_target: float, decel: float, options: RacecraftOptions) -> np.ndarray:
+    """The row parameters of ``mode`` for an ego car and a target of (length, width) [m],
+    the target's speed at the last stage [m/s] and the braking deceleration [m/s^2]."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if not decel > 0:
+        raise ValueError(f"the braking deceleration must be positive, got {decel}")
+    c_side, sign, c_follow = _MODE_COEFFICIENTS[mode]
+    return np.array([c_side, sign, c_follow,
+                     options.side_width(ego_size[1], size[1]),
+                     options.overlap_length(ego_size[0], size[0]), float(v_target),
+                     float(decel)])
+
+
+def wrapped(delta: Any, length: float) -> Any:
+    """An arc-length difference on a closed line of ``length`` [m], in [-L/2, L/2)."""
+    return np.mod(np.asarray(delta, dtype=float) + 0.5 * length, length) - 0.5 * length
+
+
+def row_values(mode: str, delta_s: np.ndarray, delta_n: np.ndarray, speed: np.ndarray,
+               ego_size: tuple[float, float], size: tuple[float, float],
+               options: RacecraftOptions) -> np.ndarray:
+    """The stage rows of ``mode`` evaluated on numbers (e.g. a plan after the fact) [m];
+    negative where the plan breaks them."""
+    scalars = mode_scalars(mode, ego_size, size, 0.0, 1.0, options)
+    return np.asarray(row(np.asarray(delta_s, float), np.asarray(delta_n, float),
+                          np.asarray(speed, float), scalars, options), dtype=float)

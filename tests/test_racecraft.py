@@ -1,0 +1,205 @@
+"""Racecraft by construction: the side, follow and terminal rows, the planner that meets
+them, the opponents' forecast by their own driver, the defending driver, and the
+corner-counted track limits."""
+
+import numpy as np
+import pytest
+
+from racing_lib import sides
+from racing_lib.forecast import driver_forecast, forecast_error
+from racing_lib.nmpc import NMPCOptions, Opponent, Planner, SideTarget, predict_along
+from racing_lib.overtaking import pursuit_trajectory
+from racing_lib.params import av21
+from racing_lib.racecraft import RacecraftPlanner
+from racing_lib.sides import RacecraftOptions
+from racing_lib.simulation import (
+    car_ahead,
+    car_alongside,
+    corners_over_edge,
+    race,
+    start_state,
+)
+from racing_lib.tracking import DefendingFollower, LineFollower
+from racing_lib.vehicle import model
+
+CAR = av21()
+OPTIONS = RacecraftOptions()
+SIZE = (CAR.length, CAR.width)
+
+
+def test_the_side_rows_ask_for_room_only_while_the_cars_overlap_along_the_track():
+    w_side = OPTIONS.side_width(CAR.width, CAR.width)
+    assert w_side == pytest.approx(CAR.width + 0.5)
+
+    def left(ds, dn):
+        return float(sides.row_values("left", np.array([ds]), np.array([dn]), np.array([50.0]),
+                                      SIZE, SIZE, OPTIONS)[0])
+
+    assert left(0.0, w_side + 0.1) > 0 > left(0.0, w_side - 0.1)  # alongside: the room
+    assert left(0.0, -3.0) < -5  # on the other side: far from met
+    overlap = OPTIONS.overlap_length(CAR.length, CAR.length)
+    assert left(-(overlap + 3.0), 0.0) > 10  # 3 m clear behind: free sideways
+    assert left(overlap + 3.0, 0.0) > 10  # and 3 m clear ahead
+    right = sides.row_values("right", np.array([0.0]), np.array([-(w_side + 0.1)]),
+                             np.array([50.0]), SIZE, SIZE, OPTIONS)
+    assert right[0] > 0  # the mirror
+
+
+def test_the_follow_row_keeps_a_gap_that_grows_with_speed():
+    overlap = OPTIONS.overlap_length(CAR.length, CAR.length)
+    gap = overlap + OPTIONS.follow_time_gap * 60.0
+    rows = sides.row_values("follow", np.array([-gap - 0.1, -gap + 0.1]), np.zeros(2),
+                            np.full(2, 60.0), SIZE, SIZE, OPTIONS)
+    assert rows[0] > 0 > rows[1]
+
+
+def test_the_terminal_row_counts_the_braking_distance_to_the_targets_speed():
+    scalars = sides.mode_scalars("follow", SIZE, SIZE, v_target=40.0, decel=10.0,
+                                 options=OPTIONS)
+    # Closing at 10 m/s with 10 m/s^2 of braking: 5 m more, and the gap at 40 m/s.
+    need = OPTIONS.overlap_length(CAR.length, CAR.length) + OPTIONS.follow_time_gap * 40 + 5
+    assert float(sides.terminal_row(-need - 0.2, 0.0, 50.0, scalars, OPTIONS)) > 0
+    assert float(sides.terminal_row(-need + 0.2, 0.0, 50.0, scalars, OPTIONS)) < 0
+    # Not closing: the stage row.
+    assert float(sides.terminal_row(-need + 4.5, 0.0, 40.0, scalars, OPTIONS)) > 0
+
+
+def test_bad_racecraft_settings_are_refused_with_their_name():
+    with pytest.raises(ValueError, match="brake_fraction"):
+        RacecraftOptions(brake_fraction=0.0)
+    with pytest.raises(ValueError, match="penalty"):
+        RacecraftOptions(penalty=-1.0)
+    with pytest.raises(ValueError, match="mode"):
+        sides.mode_scalars("behind", SIZE, SIZE, 10.0, 5.0, OPTIONS)
+    with pytest.raises(ValueError, match="SideTarget.mode"):
+        SideTarget("above")
+
+
+def test_a_planner_without_racecraft_refuses_a_side(oval_mincurv):
+    track, line = oval_mincurv
+    planner = Planner(line, track, CAR, NMPCOptions(max_opponents=1))
+    target = Opponent(*start_state(line, 20.0)[:3], 20.0)
+    with pytest.raises(ValueError, match="racecraft"):
+        planner.solve(start_state(line, 0.0, speed=25.0), 0.0, np.zeros(2), [target],
+                      side=SideTarget("left"))
+
+
+def _frenet(line, states, s_guess):
+    s = np.asarray(line.project(states[:, 0], states[:, 1], iterations=4, s_guess=s_guess))
+    return s, np.asarray(line.lateral_error(states[:, 0], states[:, 1], s))
+
+
+def test_each_candidate_meets_its_rows_on_its_own_side(oval_mincurv):
+    """Left and right end on their sides of a slower car 20 m ahead, with their rows met
+    at every stage (checked on the plan's own states, not on the solver's slacks)."""
+    track, line = oval_mincurv
+    options = NMPCOptions(max_opponents=1)
+    planner = Planner(line, track, CAR, options, racecraft=OPTIONS)
+    x0 = start_state(line, 0.0, speed=30.0)
+    pred = predict_along(line, 20.0, 0.0, 15.0, options.horizon, options.dt)
+    target = Opponent(*pred[0, :3], 15.0, prediction=pred, s=20.0)
+    s_o, n_o = _frenet(line, pred, 20.0 + 15.0 * options.dt * np.arange(26))
+    ends = {}
+    for mode in ("left", "right"):
+        planner.reset()
+        guess = pursuit_trajectory(x0, np.zeros(2), target, mode, 3.9, line, CAR, options, 0.0)
+        plan = planner.solve(x0, 0.0, np.zeros(2), [target], guess=guess,
+                             side=SideTarget(mode))
+        assert plan.success and plan.violation <= OPTIONS.feasibility_tol, mode
+        s_e, n_e = _frenet(line, plan.states, plan.s)
+        rows = sides.row_values(mode, sides.wrapped(s_e - s_o, line.length), n_e - n_o,
+                                np.hypot(plan.states[:, 3], plan.states[:, 4]), SIZE, SIZE,
+                                OPTIONS)
+        assert rows[1:].min() > -0.05, mode
+        ends[mode] = n_e[-1] - n_o[-1]
+    assert ends["left"] > 2.0 and ends["right"] < -1.0
+
+
+def test_the_racecraft_planner_stores_its_mode_and_reuses_it(oval_mincurv):
+    from racing_lib.overtaking import closed_sides
+
+    track, line = oval_mincurv
+    x0 = start_state(line, 0.0, speed=30.0)
+    pred = predict_along(line, 15.0, 0.0, 18.0, 50, 0.04)
+    slow = Opponent(*pred[0, :3], 18.0, prediction=pred, s=15.0)
+    # With the side look-ahead (2 s), a side that closes is no candidate.
+    looking = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    closed = closed_sides(slow, track, CAR.width, 2.0, 0.04, OPTIONS.side_room_margin)
+    assert closed  # the oval's line hugs an edge within 2 s of the target
+    assert set(looking.step(x0, 0.0, np.zeros(2), [slow]).candidates) == (
+        set(sides.MODES) - closed)
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                               racecraft=RacecraftOptions(side_lookahead=0.0))
+    first = planner.step(x0, 0.0, np.zeros(2), [slow], ids=[3])
+    assert set(first.candidates) == set(sides.MODES) and not first.reused
+    assert first.direction in sides.MODES and first.verified
+    again = planner.step(x0, 0.0, first.plan.u, [slow], ids=[3])
+    assert again.reused and again.direction == first.direction
+    assert planner.memory == {3: first.direction} and planner.violating == 0
+    with pytest.raises(ValueError, match="verify"):
+        planner.step(x0, 0.0, first.plan.u, [slow], verify=lambda states: True)
+
+
+def test_the_drivers_forecast_is_what_the_driver_then_does(oval_mincurv):
+    """Alone on the track, the forecast by its own driver and model is exact."""
+    track, line = oval_mincurv
+    driver = LineFollower(line, CAR, offset=1.0, speed_fraction=0.8)
+    plant = model(CAR).step_function(0.04, 1)
+    x = start_state(line, 30.0, offset=1.0, speed=0.8 * float(line.speed_at(30.0)))
+    forecast = driver_forecast(line, [driver], [plant], [CAR], x[None, :], np.array([30.0]),
+                               np.zeros(1), 25, 0.04, (car_ahead, car_alongside))[0]
+    states, s, delta = [x], 30.0, 0.0
+    for _ in range(25):
+        u = driver.control(x, s, delta, 0.04)
+        delta = u[0]
+        s += float(np.hypot(x[3], x[4])) * 0.04
+        x = np.asarray(plant(x, u, 1.0)).ravel()
+        states.append(x)
+    error = forecast_error(forecast[None, 25, :3], np.array(states), 25)
+    assert error["along_max_m"] < 1e-9 and error["lateral_max_m"] < 1e-9
+    plain = predict_along(line, 30.0, 1.0, float(np.hypot(*states[0][3:5])), 25, 0.04)
+    assert forecast_error(plain[None, 25, :3], np.array(states), 25)["along_max_m"] > 1e-3
+
+
+def test_the_defending_driver_covers_the_inside_before_a_braking_zone(oval_mincurv):
+    track, line = oval_mincurv
+    driver = DefendingFollower(line, CAR, track, speed_fraction=0.9)
+    slowest = float(line.s[np.argmin(line.speed)])
+    # Where the speed ahead falls by more than 10 % within 2 s, the inside is wanted.
+    before = next(s for s in np.arange(slowest - 5.0, slowest - 400.0, -5.0)
+                  if line.speed_at(s) > 1.15 * line.speed.min())
+    want = driver.wanted_offset(before, float(line.speed_at(before)))
+    assert np.sign(want) == np.sign(float(line.curvature_at(slowest))) and abs(want) > 0.5
+    assert driver.wanted_offset(slowest, float(line.speed_at(slowest))) == 0.0
+
+
+def test_a_yawed_car_crosses_the_edge_with_a_corner_before_its_centre_does(oval_mincurv):
+    track, line = oval_mincurv
+    pt = track.interpolate(100.0)
+    normal = np.array([-np.sin(pt.heading), np.cos(pt.heading)])
+    centre = np.array([pt.x, pt.y]) + normal * (pt.w_left - 0.5 * CAR.width - 0.1)
+    straight = np.r_[centre, pt.heading, 40.0, 0.0, 0.0]
+    yawed = straight.copy()
+    yawed[2] += 0.2
+    assert not corners_over_edge(track, straight, CAR, 0.04)[0]
+    assert corners_over_edge(track, yawed, CAR, 0.04)[0]
+
+
+def test_a_race_refuses_an_unknown_prediction(oval_mincurv):
+    track, line = oval_mincurv
+    with pytest.raises(ValueError, match="prediction"):
+        race(line, track, CAR, [], prediction="psychic")
+
+
+@pytest.mark.slow
+def test_a_delayed_racecraft_pass_on_the_oval_is_clean(oval_mincurv):
+    from racing_lib.simulation import OpponentSpec
+
+    track, line = oval_mincurv
+    log = race(line, track, CAR, [OpponentSpec(25.0, 0.8)], laps=100,
+               options=NMPCOptions(max_opponents=1), racecraft=OPTIONS,
+               prediction="driver", delay=True, max_time=12.0,
+               stop=lambda s: s[0] - s[1] > 10.0)
+    assert log.s[0, -1] - log.s[1, -1] > 10.0  # passed
+    assert log.collisions == 0 and log.track_limit_violations == 0
+    assert log.extra["violating_plans"] == 0
