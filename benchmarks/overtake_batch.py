@@ -12,14 +12,20 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--speed-margin 0.97] [--rate-weight 2]
                                         [--slack-weight 1000] [--vicinity 15]
                                         [--closing-time 0] [--commit-time 1] [--slide-weight 1]
-                                        [--safety]
+                                        [--safety] [--planner soft|racecraft]
+                                        [--prediction line|driver] [--delay] [--racing]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
+
+Each record also goes to standard error as it arrives (a progress log). The record's
+``corner_track_limit_violations`` counts the steps with a corner of the car over an
+edge, ``violating_plans`` the applied plans that broke their racecraft rows.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -27,8 +33,9 @@ from typing import Any
 
 def run(track_name: str, method: str, count: int, seed: int, index: int,
         nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool,
-        slide_weight: float | None = None, planner: str = "racecraft",
-        prediction: str = "driver", delay: bool = False) -> dict[str, Any]:
+        slide_weight: float | None = None, planner: str = "soft",
+        prediction: str = "line", delay: bool = False,
+        racecraft: dict[str, Any] | None = None) -> dict[str, Any]:
     """One scenario of the batch (``index`` of ``count`` on ``seed``; ``index == count``
     is the seed's racing scenario): its record."""
     import numpy as np
@@ -52,7 +59,8 @@ def run(track_name: str, method: str, count: int, seed: int, index: int,
     record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
                           OvertakingOptions(**overtaking),
                           safety=SafetyOptions() if safety else None,
-                          racecraft=RacecraftOptions() if planner == "racecraft" else None,
+                          racecraft=(RacecraftOptions(**(racecraft or {}))
+                                     if planner == "racecraft" else None),
                           prediction=prediction, delay=delay)
     log = record.pop("log")
     record.pop("scenario")
@@ -86,17 +94,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--slide-weight", type=float,
                         help="the raceline's RacelineOptions.slide_weight")
     parser.add_argument("--safety", action="store_true", help="check every plan")
-    parser.add_argument("--planner", choices=("racecraft", "soft"), default="racecraft",
-                        help="Algorithm 1 with the side as constraints (default) or with "
-                             "the soft keep-out wall only")
-    parser.add_argument("--prediction", choices=("driver", "line"), default="driver",
-                        help="forecast the opponent with its driver (default) or along the "
-                             "raceline")
+    parser.add_argument("--planner", choices=("soft", "racecraft"), default="soft",
+                        help="Algorithm 1 with the soft keep-out wall (the library's default) "
+                             "or with the side, follow and terminal rows (racing_lib.racecraft)")
+    parser.add_argument("--prediction", choices=("line", "driver"), default="line",
+                        help="forecast the opponent along the raceline (the default) or with "
+                             "its own driver (racing_lib.forecast)")
+    parser.add_argument("--candidate-max-iter", type=int,
+                        help="RacecraftOptions.candidate_max_iter (with --planner racecraft)")
     parser.add_argument("--delay", action="store_true",
                         help="apply each control one step late")
-    parser.add_argument("--racing", type=int, choices=(0, 1), default=1,
-                        help="add each seed's racing scenario (an equal-speed opponent "
-                             "that defends the inside; default 1)")
+    parser.add_argument("--racing", action="store_true",
+                        help="add each seed's racing scenario (an opponent as fast as the ego "
+                             "car that defends the inside) as scenario number COUNT")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -110,32 +120,42 @@ def main(argv: list[str] | None = None) -> None:
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
                   if value is not None}
+    racecraft = ({} if args.candidate_max_iter is None
+                 else {"candidate_max_iter": args.candidate_max_iter})
     indices = list(args.scenarios or range(args.count))
     if args.racing and not args.scenarios:
         indices.append(args.count)
     jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety,
-             args.slide_weight, args.planner, args.prediction, args.delay)
+             args.slide_weight, args.planner, args.prediction, args.delay, racecraft)
             for seed in args.seeds for i in indices]
+    rows = []
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, *zip(*jobs, strict=True)))
+        # Each record on stderr as it arrives: a progress log that survives a stop.
+        for r in pool.map(run, *zip(*jobs, strict=True)):
+            rows.append(r)
+            print(json.dumps(r, default=str), file=sys.stderr, flush=True)
     if args.json:
         print(json.dumps(rows, indent=1, default=str))
         return
-    print(f"settings: {args.planner} planner, {args.prediction} prediction"
-          f"{', one step of delay' if args.delay else ''} {nmpc or ''} {overtaking or ''}"
+    print(f"settings: {nmpc or 'defaults'} {overtaking or ''}"
           f"{'' if args.slide_weight is None else f' slide_weight {args.slide_weight}'}"
-          f"{' with the plan check' if args.safety else ''}")
+          f"{' with the plan check' if args.safety else ''}"
+          f"{'' if args.planner == 'soft' else ' racecraft planner'}"
+          f"{'' if args.prediction == 'line' else ' driver prediction'}"
+          f"{' one step of delay' if args.delay else ''}")
     print(f"{'seed':>4} {'sc':>3} {'race':>4} {'passed':>6} {'coll':>4} {'limit':>5} "
-          f"{'viol':>4} {'fail':>4} {'closest [m]':>11} {'median [ms]':>11} {'p95 [ms]':>8} "
-          f"{'wall [s]':>8}")
+          f"{'corner':>6} {'viol':>4} {'fail':>4} {'closest [m]':>11} {'median [ms]':>11} "
+          f"{'p95 [ms]':>8} {'wall [s]':>8}")
     for r in rows:
         print(f"{r['seed']:>4} {r['scenario']:>3} {'yes' if r['racing'] else '':>4} "
               f"{r['passed']!s:>6} {r['collisions']:>4} {r['track_limit_violations']:>5} "
+              f"{r['corner_track_limit_violations']:>6} "
               f"{r['violating_plans']:>4} {r['solver_failures']:>4} {r['closest_m']:>11.2f} "
               f"{r['solve_ms_median']:>11.1f} {r['solve_ms_p95']:>8.1f} {r['wall_s']:>8.1f}")
+    if len(args.seeds) > 1:
+        _totals("all", rows)
     for seed in args.seeds:
         _totals(f"seed {seed}", [r for r in rows if r["seed"] == seed])
-    _totals("all", rows)
 
 
 def _totals(label: str, rows: list[dict[str, Any]]) -> None:
@@ -150,7 +170,8 @@ def _totals(label: str, rows: list[dict[str, Any]]) -> None:
           f"{sum(r['collisions'] for r in rows)} collisions "
           f"({sum(r['collisions'] > 0 for r in rows)} scenarios), "
           f"{sum(r['track_limit_violations'] for r in rows)} track-limit steps "
-          f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios), "
+          f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios; "
+          f"{sum(r['corner_track_limit_violations'] for r in rows)} with a corner over), "
           f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows, "
           f"{sum(r['solver_failures'] for r in rows)} failed solves, "
           f"forecast error across <= {worst:.2f} m")

@@ -2,8 +2,9 @@
 
 Every configuration drives the same closed-loop scenario, a lap of the road course
 with one slower opponent to pass, so speed is never bought with a worse lap: the record
-of each run has the solve times (median, p95, max), every step's IPOPT status, the lap
-time and the distance.
+of each run has the solve times (median, p95, max, and median and p95 over the steps on
+which Algorithm 1 had a target: ``target_solve_ms_*``), every step's IPOPT status, the
+lap time and the distance.
 
 Configurations:
 
@@ -97,10 +98,17 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "ro
                     options=options, max_time=max_time, progress=progress)
         ms = 1e3 * log.solve_s
         summary = log.summary()
+        # The steps of Algorithm 1 with a target: its candidates, or its stored mode.
+        target = ms[np.array(log.directions) != "straight"]
         results[name] = {
             "solve_ms_median": round(float(np.median(ms)), 2),
             "solve_ms_p95": round(float(np.percentile(ms, 95)), 2),
             "solve_ms_max": round(float(ms.max()), 2),
+            "target_steps": int(target.size),
+            "target_solve_ms_median": (round(float(np.median(target)), 2) if target.size
+                                       else None),
+            "target_solve_ms_p95": (round(float(np.percentile(target, 95)), 2) if target.size
+                                    else None),
             "statuses": dict(collections.Counter(log.statuses)),
             "solver_failures": summary["solver_failures"],
             "solver_retries": summary["solver_retries"],

@@ -513,12 +513,13 @@ def _add_subcommands(sub: Any) -> None:
     p.add_argument("--safety", action="store_true",
                    help="check every plan before it is applied and brake when none passes "
                         "(racing_lib.safety; ours, off by default); adds brake_steps")
-    p.add_argument("--planner", choices=("racecraft", "soft"), default="racecraft",
-                   help="Algorithm 1 with the side, follow and terminal rows "
-                        "(racing_lib.racecraft, default) or with the soft keep-out wall only")
-    p.add_argument("--prediction", choices=("driver", "line"), default="driver",
-                   help="forecast the opponents with their own driver (default) or along "
-                        "the raceline")
+    p.add_argument("--planner", choices=("soft", "racecraft"), default="soft",
+                   help="Algorithm 1 with the soft keep-out wall (default) or with the side, "
+                        "follow and terminal rows (racing_lib.racecraft; ours, not yet clean: "
+                        "see the negative results)")
+    p.add_argument("--prediction", choices=("line", "driver"), default="line",
+                   help="forecast the opponents along the raceline (default) or with their "
+                        "own driver (racing_lib.forecast)")
     p.add_argument("--delay", action="store_true",
                    help="apply each control one step late, planned from the predicted state")
 

@@ -6,16 +6,20 @@ trajectory. Here every candidate carries the rows of :mod:`racing_lib.sides`: pa
 the left, pass on the right, or follow behind, each with the terminal safe set. Every
 control step, with a target in the vicinity (T_d, as in Algorithm 1):
 
-1. With a stored mode for the same target, that candidate alone is solved, warm-started
-   from its own previous plan. If it meets its rows it is applied.
-2. Otherwise all three are solved from their initial trajectories (pure pursuit towards
-   X_t + d or X_t - d, and a follower that keeps the gap), in worker processes with
-   ``OvertakingOptions.parallel``. A candidate that did not converge or whose slack
-   exceeds ``RacecraftOptions.feasibility_tol`` is dropped (counted in
-   :attr:`RacecraftPlanner.dropped`); the cheapest of the rest is applied and its mode
-   stored. A stored "follow" is decided afresh every ``reconsider`` steps, so that the
-   car pulls out when a side opens.
-3. If every candidate is dropped, the one that breaks its rows least is applied and
+1. A side whose room beside the target closes within ``side_lookahead`` is no candidate
+   while the ego car is still behind the target (:func:`racing_lib.overtaking.closed_sides`).
+2. With a stored mode for the same target, that candidate alone is solved, warm-started
+   from its own previous plan; if it meets its rows (and stays on the track) it is
+   applied. Every ``reconsider`` steps, or when it fails, the decision is taken afresh.
+3. Afresh, every open candidate is solved: the stored one from its own plan, the others
+   from their initial trajectories (pure pursuit towards X_t + d or X_t - d, and a
+   follower that keeps the gap), in worker processes with
+   ``OvertakingOptions.parallel``. A candidate that did not converge, broke its rows or
+   left the track by more than ``feasibility_tol`` is dropped (counted in
+   :attr:`RacecraftPlanner.dropped`). The cheapest of the rest is applied, and the stored
+   mode is kept unless another is cheaper by ``switch_margin`` (the memory of Algorithm
+   1, as a hysteresis).
+4. If every candidate is dropped, the one that breaks its rows least is applied and
    counted (:attr:`RacecraftPlanner.violating`); with none converged, the main
    planner's plan is (its failures are counted as ever).
 
@@ -29,7 +33,7 @@ With no target near, the main planner plans without rows, as in Algorithm 1.
 from __future__ import annotations
 
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -90,6 +94,7 @@ _WORKER: dict[str, Planner] = {}
 
 def _worker_init(line: Raceline, track: Track, car: VehicleParams, options: NMPCOptions,
                  racecraft: RacecraftOptions) -> None:
+    options = replace(options, max_iter=racecraft.candidate_max_iter)
     _WORKER["planner"] = Planner(line, track, car, options, racecraft=racecraft)
 
 
@@ -125,12 +130,13 @@ class RacecraftPlanner(OvertakingPlanner):
         self._since_decision = 0  # steps since the candidates were last all solved
 
     def _candidate_planner(self, side: str) -> Planner:
+        options = replace(self.options, max_iter=self.racecraft.candidate_max_iter)
         if not self._candidates:
-            first = Planner(self.line, self.track, self.car, self.options,
+            first = Planner(self.line, self.track, self.car, options,
                             racecraft=self.racecraft)
             self._candidates[MODES[0]] = first
         if side not in self._candidates:
-            self._candidates[side] = Planner(self.line, self.track, self.car, self.options,
+            self._candidates[side] = Planner(self.line, self.track, self.car, options,
                                              share=self._candidates[MODES[0]],
                                              racecraft=self.racecraft)
         return self._candidates[side]

@@ -77,6 +77,9 @@ class RacecraftOptions:
             plus ``side_room_margin`` [s] (default 2; the forecast must reach this far).
             A closed side is no candidate while the ego car is still behind the target.
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
+        candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
+            times that from a cold start): a candidate that needs more is dropped, where
+            the planner's own limit would let a hopeless one run for seconds.
 
     Example:
         >>> RacecraftOptions().side_width(1.93, 1.93)
@@ -94,6 +97,7 @@ class RacecraftOptions:
     switch_margin: float = 0.5
     side_lookahead: float = 2.0
     side_room_margin: float = 0.5
+    candidate_max_iter: int = 30
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",
@@ -111,6 +115,9 @@ class RacecraftOptions:
         if self.switch_margin < 0:
             raise ValueError(f"RacecraftOptions.switch_margin must be >= 0, "
                              f"got {self.switch_margin}")
+        if self.candidate_max_iter < 1:
+            raise ValueError(f"RacecraftOptions.candidate_max_iter must be >= 1, "
+                             f"got {self.candidate_max_iter}")
         if self.reconsider < 1:
             raise ValueError(f"RacecraftOptions.reconsider must be >= 1, got {self.reconsider}")
 

@@ -490,9 +490,9 @@ class RaceLog:
             "solve_ms_p95": round(float(np.percentile(solve_ms, 95)), 2),
             "realtime_factor": round(self.realtime_factor, 2),
             "side_switches": int(self.extra.get("side_switches", 0)),
-            # corners beyond an edge above; the centre closer than half a width here
-            "centre_track_limit_violations": int(self.extra.get(
-                "centre_track_limit_violations", 0)),
+            # the centre closer than half a width to an edge above; any corner beyond it here
+            "corner_track_limit_violations": int(self.extra.get(
+                "corner_track_limit_violations", 0)),
             # applied plans that broke their racecraft rows; candidates dropped
             "violating_plans": int(self.extra.get("violating_plans", 0)),
             "dropped_candidates": int(self.extra.get("dropped_candidates", 0)),
@@ -543,9 +543,10 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     one step late, planned from the state the car is predicted to reach (the paper's
     "send the first control at the end of the time slot"; default False).
 
-    Track-limit violations are counted with the ego car's four corners
-    (:func:`corners_over_edge`); ``log.extra["centre_track_limit_violations"]`` keeps the
-    older count (the centre closer than half the car's width to an edge).
+    Track-limit violations are the steps with the ego car's centre closer than half its
+    width to an edge; ``log.extra["corner_track_limit_violations"]`` counts the steps with
+    any of its four corners beyond an edge (:func:`corners_over_edge`), which at body
+    slip reach further out.
 
     Raises:
         GridError: the cars do not fit on the lap (:func:`check_grid`), before any work.
@@ -619,7 +620,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                leave=False)
     bar_at = 0
     predicted: list[list[np.ndarray]] = [[] for _ in cars[1:]]  # forecasts, N steps on
-    violating = edge_slack_steps = centre_violations = 0
+    violating = edge_slack_steps = corner_violations = 0
     u_pending = None  # with delay: the control planned for the coming step
     lag = int(delay)  # the plan starts this many steps from now
     tol = (racecraft or RacecraftOptions()).feasibility_tol
@@ -704,9 +705,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         x, u_prev = x_next, u
         # Bookkeeping: track limits (ego), collisions, order changes, laps.
         over, edge_guess = _over_the_edge(track, x[0], half, dt, edge_guess)
-        centre_violations += over
-        over, corner_guess = corners_over_edge(track, x[0], car, dt, corner_guess)
         violations += over
+        over, corner_guess = corners_over_edge(track, x[0], car, dt, corner_guess)
+        corner_violations += over
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
@@ -750,7 +751,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                    extra={"side_switches": planner.switches, "planner_build_s": build_s,
                           "line_length": line.length, "recoveries": recoveries,
                           "brake_steps": brake_steps,
-                          "centre_track_limit_violations": centre_violations,
+                          "corner_track_limit_violations": corner_violations,
                           "violating_plans": violating, "edge_slack_steps": edge_slack_steps,
                           "dropped_candidates": int(getattr(planner, "dropped", 0)),
                           "forecast_error": _forecast_errors(predicted, states[1:], N)})
@@ -868,7 +869,7 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "track_limit_violations": summary["track_limit_violations"],
             "solver_failures": summary["solver_failures"],
             "side_switches": summary["side_switches"],
-            "centre_track_limit_violations": summary["centre_track_limit_violations"],
+            "corner_track_limit_violations": summary["corner_track_limit_violations"],
             "violating_plans": summary["violating_plans"],
             "forecast_error": summary["forecast_error"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
