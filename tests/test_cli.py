@@ -110,6 +110,8 @@ def test_race_json_and_animation(capsys, tmp_path, monkeypatch):
         assert key in result
     assert len(result["final_positions"]) == 2 and len(result["lap_times_s"][0]) == 1
     assert result["horizon_s"] == 1.0 and result["safety"] is False
+    assert result["planner"] == "soft" and result["prediction"] == "line"
+    assert result["corner_track_limit_violations"] >= 0 and result["violating_plans"] == 0
     assert "brake_steps" not in result
     html = page.read_text()
     assert "<svg" in html and "<script>" in html and "http" not in html.replace(
@@ -122,6 +124,13 @@ def test_race_refuses_a_horizon_out_of_range_before_any_work(capsys):
     assert status == 2 and out == ""
     assert err.strip() == ("racing-lib race: error: --horizon must be between 2 and 100 "
                            "steps, got 1")
+
+
+def test_race_refuses_the_plan_check_on_the_racecraft_planner_before_any_work(capsys):
+    status, out, err = run(capsys, "race", "--track", "ims", "--laps", "1", "--opponents",
+                           "1", "--planner", "racecraft", "--safety", "--json")
+    assert status == 2 and out == "" and "--safety" in err and "--planner soft" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("command", ["raceline", "race"])

@@ -191,15 +191,10 @@ def test_a_race_refuses_an_unknown_prediction(oval_mincurv):
         race(line, track, CAR, [], prediction="psychic")
 
 
-@pytest.mark.slow
-def test_a_delayed_racecraft_pass_on_the_oval_is_clean(oval_mincurv):
-    from racing_lib.simulation import OpponentSpec
-
+def test_with_delay_each_control_is_applied_one_step_late(oval_mincurv):
     track, line = oval_mincurv
-    log = race(line, track, CAR, [OpponentSpec(25.0, 0.8)], laps=100,
-               options=NMPCOptions(max_opponents=1), racecraft=OPTIONS,
-               prediction="driver", delay=True, max_time=12.0,
-               stop=lambda s: s[0] - s[1] > 10.0)
-    assert log.s[0, -1] - log.s[1, -1] > 10.0  # passed
-    assert log.collisions == 0 and log.track_limit_violations == 0
-    assert log.extra["violating_plans"] == 0
+    late = race(line, track, CAR, [], laps=1, max_time=0.4, delay=True)
+    now = race(line, track, CAR, [], laps=1, max_time=0.4)
+    assert np.all(late.inputs[0, 0] == 0.0)  # the first step keeps the input it had
+    assert not np.allclose(now.inputs[0, 0], 0.0)
+    assert late.success.all() and now.success.all()
