@@ -641,8 +641,10 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                                        n_predict + lag, dt) for i in range(1, n_cars)]
         for i in range(1, n_cars):
             predicted[i - 1].append(np.asarray(forecasts[i - 1][N, :3]))
-        seen = [Opponent(*f[lag, :3], float(f[lag, 3]), cars[i].length, cars[i].width,
-                         f[lag:], s=s_now[i] + lag * speeds[i] * dt)
+        # The pose seen is the car's own; with delay, its forecast one step on.
+        seen = [Opponent(*(x[i][:3] if lag == 0 else f[lag, :3]),
+                         speeds[i] if lag == 0 else float(f[lag, 3]), cars[i].length,
+                         cars[i].width, f[lag:], s=s_now[i] + lag * speeds[i] * dt)
                 for i, f in enumerate(forecasts, start=1)]
         x_plan, s_plan, u_plan = x[0], float(np.mod(s_now[0], line.length)), u_prev[0]
         if delay:
