@@ -133,7 +133,10 @@ def test_the_racecraft_planner_stores_its_mode_and_reuses_it(oval_mincurv):
     first = planner.step(x0, 0.0, np.zeros(2), [slow], ids=[3])
     assert set(first.candidates) == set(sides.MODES) and not first.reused
     assert first.direction in sides.MODES and first.verified
-    again = planner.step(x0, 0.0, first.plan.u, [slow], ids=[3])
+    # One step on: the car where its plan put it, the target one step along its forecast.
+    moved = Opponent(*pred[1, :3], 18.0, prediction=pred[1:], s=15.0 + 18.0 * 0.04)
+    again = planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u,
+                         [moved], ids=[3])
     assert again.reused and again.direction == first.direction
     assert planner.memory == {3: first.direction} and planner.violating == 0
     with pytest.raises(ValueError, match="verify"):
