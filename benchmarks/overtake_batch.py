@@ -14,11 +14,14 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--closing-time 0] [--commit-time 1] [--slide-weight 1]
                                         [--safety] [--planner soft|racecraft]
                                         [--prediction line|driver] [--delay] [--racing]
+                                        [--body-edges]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
 
 Each record also goes to standard error as it arrives (a progress log). The record's
 ``corner_track_limit_violations`` counts the steps with a corner of the car over an
-edge, ``violating_plans`` the applied plans that broke their racecraft rows.
+edge, ``violating_plans`` the applied plans that broke their racecraft rows or the
+track, ``guarded_steps`` the steps on which no candidate met its rows and the follow
+driver steered.
 """
 
 from __future__ import annotations
@@ -102,6 +105,9 @@ def main(argv: list[str] | None = None) -> None:
                              "its own driver (racing_lib.forecast)")
     parser.add_argument("--candidate-max-iter", type=int,
                         help="RacecraftOptions.candidate_max_iter (with --planner racecraft)")
+    parser.add_argument("--body-edges", action="store_true",
+                        help="NMPCOptions.body_edges: keep the body, not only the centre, "
+                             "inside the edges")
     parser.add_argument("--delay", action="store_true",
                         help="apply each control one step late")
     parser.add_argument("--racing", action="store_true",
@@ -116,6 +122,8 @@ def main(argv: list[str] | None = None) -> None:
                                           ("rate_weight", args.rate_weight),
                                           ("slack_weight", args.slack_weight))
             if value is not None}
+    if args.body_edges:
+        nmpc["body_edges"] = True
     overtaking = {key: value for key, value in (("vicinity", args.vicinity),
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
@@ -173,6 +181,7 @@ def _totals(label: str, rows: list[dict[str, Any]]) -> None:
           f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios; "
           f"{sum(r['corner_track_limit_violations'] for r in rows)} with a corner over), "
           f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows, "
+          f"{sum(r.get('guarded_steps', 0) for r in rows)} steps of the follow driver, "
           f"{sum(r['solver_failures'] for r in rows)} failed solves, "
           f"forecast error across <= {worst:.2f} m")
 

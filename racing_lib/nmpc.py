@@ -115,6 +115,9 @@ class NMPCOptions:
         edge_margin: room kept between the car's edge and the track's [m] (default 0.2).
         edge_lookahead: how far past the horizon the room to each edge is extrapolated
             and kept >= 0 [s] (default 0.5; ours; 0: off).
+        body_edges: keep the car's body inside the edges, not only its centre plus half
+            its width: at a heading error e to the raceline the body reaches
+            (l / 2) |sin e| further across (default False; ours).
         keep_out_weight: weight of :func:`racing_lib.costs.keep_out` per opponent [1/s]
             (default 1e4; ours: the wall that Eq. 7 lacks at equal speeds; 0: off).
         keep_out_clearance: room the wall keeps beside the two cars' rectangles [m]
@@ -156,6 +159,7 @@ class NMPCOptions:
     hessian: str = "euler"
     edge_margin: float = 0.2
     edge_lookahead: float = 0.5
+    body_edges: bool = False
     keep_out_weight: float = 1e4
     keep_out_clearance: float = 0.5
     keep_out_exponent: int = 2
@@ -612,6 +616,9 @@ class Planner:
             speed = ca.sqrt(vx**2 + vy**2)
             laterals.append(lateral)
             speeds.append(speed)
+            if opt.body_edges:  # the body's reach across the line, |sin e| rounded
+                lean = half_l * (ca.sqrt(ca.sin(phi - line_heading) ** 2 + 1e-4) - 1e-2)
+                room_l, room_r = room_l - lean, room_r - lean
             # X_l: between the boundaries, softened; and the raceline's speed as a ceiling.
             path_rows += [lateral - room_l - slack[k], lateral + room_r + slack[k],
                           speed - opt.speed_margin * line_speed - vslack[k]]

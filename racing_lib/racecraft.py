@@ -19,9 +19,12 @@ control step, with a target in the vicinity (T_d, as in Algorithm 1):
    :attr:`RacecraftPlanner.dropped`). The cheapest of the rest is applied, and the stored
    mode is kept unless another is cheaper by ``switch_margin`` (the memory of Algorithm
    1, as a hysteresis).
-4. If every candidate is dropped, the one that breaks its rows least is applied and
-   counted (:attr:`RacecraftPlanner.violating`); with none converged, the main
-   planner's plan is (its failures are counted as ever).
+4. If every candidate is dropped, none is applied. The last applied plan goes on (it
+   met its rows and the terminal safe set) for up to ``guard_steps`` steps; then the
+   follow driver of :func:`follow_trajectory` steers (it holds the car's offset inside
+   the track and keeps the gap to the target, so alongside it drops back). The step
+   reads as a failed solve and is counted (:attr:`RacecraftPlanner.guarded`), and the
+   next step decides afresh.
 
 With no target near, the main planner plans without rows, as in Algorithm 1.
 
@@ -57,13 +60,21 @@ from racing_lib.vehicle import N_CONTROLS, N_STATES, model
 
 def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
                       line: Raceline, car: VehicleParams, options: NMPCOptions,
-                      s0: float) -> np.ndarray:
+                      s0: float, track: Track | None = None, keep: float = 0.3
+                      ) -> np.ndarray:
     """The follow candidate's initial trajectory (the planner's ``z`` layout): the
     raceline driver of :mod:`racing_lib.tracking` at the car's lateral offset, at the
-    planner's speed ceiling, keeping its gap to the target's forecast."""
+    planner's speed ceiling, keeping its gap to the target's forecast (a car alongside
+    it has a negative gap, so it drops back at its offset). With ``track`` the offset is
+    kept ``keep`` metres [m] plus the car's half width inside the edges."""
     N, dt = options.horizon, options.dt
     forecast = target.forecast(N, dt)
     offset = float(line.lateral_error(state[0], state[1], s0))
+    if track is not None:
+        point = line.position(s0)
+        left, right = track.room(float(point[0]), float(point[1]),
+                                 keep=0.5 * car.width + keep)
+        offset = float(np.clip(offset, -max(float(right), 0.0), max(float(left), 0.0)))
     driver = LineFollower(line, car, offset=offset,
                           speed_fraction=min(options.speed_margin, 1.2))
     step = model(car).step_function(dt, options.substeps)
@@ -115,8 +126,8 @@ class RacecraftPlanner(OvertakingPlanner):
         racecraft: the rows' settings (default :class:`racing_lib.sides.RacecraftOptions`).
 
     Counters: ``dropped`` (candidates that broke their rows or did not converge),
-    ``violating`` (applied plans that broke their own rows), ``switches`` (changes of
-    side for the same target).
+    ``guarded`` (steps on which every candidate was dropped and the follow driver
+    steered), ``switches`` (changes of side for the same target).
     """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
@@ -126,7 +137,8 @@ class RacecraftPlanner(OvertakingPlanner):
         super().__init__(line, track, car, options, overtaking)
         self.racecraft = racecraft or RacecraftOptions()
         self.dropped = 0
-        self.violating = 0
+        self.guarded = 0
+        self._guard_run = 0  # guarded steps in a row
         self._since_decision = 0  # steps since the candidates were last all solved
 
     def _candidate_planner(self, side: str) -> Planner:
@@ -235,6 +247,7 @@ class RacecraftPlanner(OvertakingPlanner):
             plan = planner.solve(state, s0, u_prev, in_view, alpha_cd,
                                  side=SideTarget(stored, near))
             if self._meets(plan):
+                self._guard_run = 0
                 self.main.adopt(*planner.warm_start())
                 self._record(stored)
                 return Decision(plan, seen[near], stored, {stored: plan}, True)
@@ -276,15 +289,43 @@ class RacecraftPlanner(OvertakingPlanner):
             if stored in good and plans[stored].cost <= plans[best].cost + margin:
                 best = stored
         else:
-            solved = [m for m in modes if plans[m].success]
-            if not solved:
-                plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
-                return Decision(plan, seen[near], "straight", plans, False)
-            best = min(solved, key=lambda m: plans[m].violation + plans[m].edge_slack)
-            self.violating += 1
+            return self._guard(state, s0, u_prev, target, seen[near], plans)
         chosen = results[best]
+        self._guard_run = 0
         self.main.adopt(chosen.z, chosen.lam)
         self.memory = {target_id: best} if good and self.overtaking.memory else {}
         self._record(best)
         return Decision(plans[best], seen[near], best, plans, best == stored,
-                        distinct=distinct, verified=bool(good))
+                        distinct=distinct)
+
+    def _guard(self, state: np.ndarray, s0: float, u_prev: np.ndarray, target: Opponent,
+               target_index: int, plans: dict[str, Plan]) -> Decision:
+        """No candidate met its rows: none is applied. The last applied plan, which met
+        its rows and the terminal safe set, goes on one step (the fallback of recursive
+        feasibility in MPC) for up to ``guard_steps`` steps in a row; then the follow
+        driver steers. Counted in ``guarded``; the plan reads as a failed solve, and the
+        next step decides afresh."""
+        self.guarded += 1
+        self._guard_run += 1
+        N = self.options.horizon
+        z_prev = self.main.warm_start()[0]
+        if z_prev is not None and self._guard_run <= self.racecraft.guard_steps:
+            z = self.main._shifted(z_prev, state).copy()
+            status = "Guard_Last_Plan"
+        else:
+            z = follow_trajectory(state, u_prev, target, self.line, self.car, self.options,
+                                  s0, track=self.track)
+            status = "Guard_Follow_Driver"
+        X = z[:N_STATES * (N + 1)].reshape(N + 1, N_STATES)
+        U = z[N_STATES * (N + 1):N_STATES * (N + 1) + N_CONTROLS * N].reshape(N, N_CONTROLS)
+        s = s0 + np.r_[0.0, np.cumsum(np.hypot(X[:-1, 3], X[:-1, 4]) * self.options.dt)]
+        plan = Plan(u=U[0].copy(), states=X.copy(), inputs=U.copy(), s=s, success=False,
+                    status=status, solve_s=0.0, iterations=0, cost=float("nan"),
+                    recovery=True, mode="follow")
+        self.main.adopt(z, None)
+        self.main.failed_in_row = 0
+        for planner in self._candidates.values():
+            planner.reset()
+        self.memory.clear()
+        self._since_decision = self.racecraft.reconsider
+        return Decision(plan, target_index, "follow", plans, False, verified=False)

@@ -77,6 +77,8 @@ class RacecraftOptions:
             plus ``side_room_margin`` [s] (default 2; the forecast must reach this far).
             A closed side is no candidate while the ego car is still behind the target.
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
+        guard_steps: steps in a row the last applied plan goes on when every candidate is
+            dropped, before the follow driver steers (default 5).
         candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
             times that from a cold start): a candidate that needs more is dropped, where
             the planner's own limit would let a hopeless one run for seconds.
@@ -98,6 +100,7 @@ class RacecraftOptions:
     side_lookahead: float = 2.0
     side_room_margin: float = 0.5
     candidate_max_iter: int = 30
+    guard_steps: int = 5
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",
@@ -118,6 +121,8 @@ class RacecraftOptions:
         if self.candidate_max_iter < 1:
             raise ValueError(f"RacecraftOptions.candidate_max_iter must be >= 1, "
                              f"got {self.candidate_max_iter}")
+        if self.guard_steps < 0:
+            raise ValueError(f"RacecraftOptions.guard_steps must be >= 0, got {self.guard_steps}")
         if self.reconsider < 1:
             raise ValueError(f"RacecraftOptions.reconsider must be >= 1, got {self.reconsider}")
 

@@ -496,6 +496,8 @@ class RaceLog:
             # applied plans that broke their racecraft rows; candidates dropped
             "violating_plans": int(self.extra.get("violating_plans", 0)),
             "dropped_candidates": int(self.extra.get("dropped_candidates", 0)),
+            # steps on which every candidate was dropped and the follow driver steered
+            "guarded_steps": int(self.extra.get("guarded_steps", 0)),
             "forecast_error": self.extra.get("forecast_error", {}),
         }
 
@@ -672,7 +674,10 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         iterations.append(plan.iterations)
         directions.append(decision.direction)
         statuses.append(plan.status)
-        violating += plan.violation > tol
+        # A plan solved with racecraft rows that breaks them or the track (none applies
+        # one by construction: the guard steers instead), counted to show it.
+        violating += bool(plan.success and plan.mode is not None
+                          and max(plan.violation, plan.edge_slack) > tol)
         edge_slack_steps += bool(plan.success and _edge_slack(planner.main, plan) > 0.01)
         u_ego = plan.u if plan.success or k > 0 else np.zeros(2)
         if check is not None and not decision.verified:
@@ -756,6 +761,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                           "corner_track_limit_violations": corner_violations,
                           "violating_plans": violating, "edge_slack_steps": edge_slack_steps,
                           "dropped_candidates": int(getattr(planner, "dropped", 0)),
+                          "guarded_steps": int(getattr(planner, "guarded", 0)),
                           "forecast_error": _forecast_errors(predicted, states[1:], N)})
 
 
@@ -873,6 +879,7 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "side_switches": summary["side_switches"],
             "corner_track_limit_violations": summary["corner_track_limit_violations"],
             "violating_plans": summary["violating_plans"],
+            "guarded_steps": summary["guarded_steps"],
             "forecast_error": summary["forecast_error"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
             "log": log} | ({} if safety is None

@@ -138,7 +138,7 @@ def test_the_racecraft_planner_stores_its_mode_and_reuses_it(oval_mincurv):
     again = planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u,
                          [moved], ids=[3])
     assert again.reused and again.direction == first.direction
-    assert planner.memory == {3: first.direction} and planner.violating == 0
+    assert planner.memory == {3: first.direction} and planner.guarded == 0
     with pytest.raises(ValueError, match="verify"):
         planner.step(x0, 0.0, first.plan.u, [slow], verify=lambda states: True)
 
@@ -201,3 +201,55 @@ def test_with_delay_each_control_is_applied_one_step_late(oval_mincurv):
     assert np.all(late.inputs[0, 0] == 0.0)  # the first step keeps the input it had
     assert not np.allclose(now.inputs[0, 0], 0.0)
     assert late.success.all() and now.success.all()
+
+
+def test_a_step_whose_candidates_are_all_dropped_applies_none_of_them(oval_mincurv):
+    """The guard: the last applied plan goes on for guard_steps, then the follow driver
+    steers; every such step is counted and reads as a failed solve."""
+    track, line = oval_mincurv
+    x0 = start_state(line, 0.0, speed=30.0)
+    pred = predict_along(line, 15.0, 0.0, 18.0, 50, 0.04)
+    slow = Opponent(*pred[0, :3], 18.0, prediction=pred, s=15.0)
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                               racecraft=RacecraftOptions(side_lookahead=0.0, guard_steps=1))
+    first = planner.step(x0, 0.0, np.zeros(2), [slow])
+    assert first.verified and planner.guarded == 0
+    planner._meets = lambda plan: False  # every candidate breaks its rows from now on
+    moved = Opponent(*pred[1, :3], 18.0, prediction=pred[1:], s=15.0 + 18.0 * 0.04)
+    second = planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u,
+                          [moved])
+    assert second.plan.status == "Guard_Last_Plan" and not second.plan.success
+    assert np.allclose(second.plan.u, first.plan.inputs[1])  # the last plan, one step on
+    assert not second.verified and planner.guarded == 1 and planner.memory == {}
+    third = planner.step(second.plan.states[1], float(second.plan.s[1]), second.plan.u,
+                         [moved])
+    assert third.plan.status == "Guard_Follow_Driver" and planner.guarded == 2
+    assert np.all(np.isfinite(third.plan.states)) and abs(third.plan.u[0]) <= CAR.delta_max
+
+
+def test_body_edges_keep_the_corners_further_inside_than_the_centre_rule(oval_mincurv):
+    """Near the right edge, heading out by 0.1 rad at 25 m/s: the body rule asks for
+    (l/2)|sin e| more room, so the planned corners stay inside; the centre rule's plan
+    lets them reach further out (0.04 m and 0.12 m of room here, seen on one machine)."""
+    from racing_lib.safety import car_corners
+
+    track, line = oval_mincurv
+    s0 = 100.0
+    x0 = start_state(line, s0, speed=25.0)
+    t = line.tangent(s0)
+    _, right = track.room(float(x0[0]), float(x0[1]), keep=0.5 * CAR.width)
+    x0[:2] -= (float(right) - 0.5) * np.array([-t[1], t[0]])
+    x0[2] -= 0.1
+
+    def worst_corner(body: bool) -> float:
+        plan = Planner(line, track, CAR, NMPCOptions(body_edges=body)).solve(x0, s0)
+        assert plan.success
+        rooms = []
+        for state in plan.states[2:]:
+            corners = car_corners(state, CAR.length, CAR.width)
+            s, n = track.project(corners[:, 0], corners[:, 1], iterations=6)
+            rooms.append(min(np.min(r) for r in track.room_at(s, n)))
+        return min(rooms)
+
+    body, centre = worst_corner(True), worst_corner(False)
+    assert body > 0.0 and body > centre + 0.04
