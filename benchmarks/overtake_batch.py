@@ -14,14 +14,14 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--closing-time 0] [--commit-time 1] [--slide-weight 1]
                                         [--safety] [--planner soft|racecraft]
                                         [--prediction line|driver] [--delay] [--racing]
-                                        [--body-edges]
+                                        [--body-edges] [--codegen]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
 
 Each record also goes to standard error as it arrives (a progress log). The record's
 ``corner_track_limit_violations`` counts the steps with a corner of the car over an
 edge, ``violating_plans`` the applied plans that broke their racecraft rows or the
-track, ``guarded_steps`` the steps on which no candidate met its rows and the follow
-driver steered.
+track, ``guarded_steps`` the steps on which no candidate met its rows (the last plan went
+on, then the follow driver steered).
 """
 
 from __future__ import annotations
@@ -108,6 +108,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--body-edges", action="store_true",
                         help="NMPCOptions.body_edges: keep the body, not only the centre, "
                              "inside the edges")
+    parser.add_argument("--codegen", action="store_true",
+                        help="NMPCOptions.codegen: the derivatives in compiled C (cached)")
     parser.add_argument("--delay", action="store_true",
                         help="apply each control one step late")
     parser.add_argument("--racing", action="store_true",
@@ -124,6 +126,8 @@ def main(argv: list[str] | None = None) -> None:
             if value is not None}
     if args.body_edges:
         nmpc["body_edges"] = True
+    if args.codegen:
+        nmpc["codegen"] = True
     overtaking = {key: value for key, value in (("vicinity", args.vicinity),
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
@@ -181,7 +185,7 @@ def _totals(label: str, rows: list[dict[str, Any]]) -> None:
           f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios; "
           f"{sum(r['corner_track_limit_violations'] for r in rows)} with a corner over), "
           f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows, "
-          f"{sum(r.get('guarded_steps', 0) for r in rows)} steps of the follow driver, "
+          f"{sum(r.get('guarded_steps', 0) for r in rows)} guarded steps, "
           f"{sum(r['solver_failures'] for r in rows)} failed solves, "
           f"forecast error across <= {worst:.2f} m")
 

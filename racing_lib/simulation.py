@@ -496,7 +496,7 @@ class RaceLog:
             # applied plans that broke their racecraft rows; candidates dropped
             "violating_plans": int(self.extra.get("violating_plans", 0)),
             "dropped_candidates": int(self.extra.get("dropped_candidates", 0)),
-            # steps on which every candidate was dropped and the follow driver steered
+            # steps on which every candidate was dropped (the last plan, then the follow driver)
             "guarded_steps": int(self.extra.get("guarded_steps", 0)),
             "forecast_error": self.extra.get("forecast_error", {}),
         }
