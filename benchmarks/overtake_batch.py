@@ -14,7 +14,8 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--closing-time 0] [--commit-time 1] [--slide-weight 1]
                                         [--safety] [--planner soft|racecraft]
                                         [--prediction line|driver] [--delay] [--racing]
-                                        [--body-edges] [--codegen]
+                                        [--body-edges] [--codegen] [--reconsider 5]
+                                        [--keep-committed-sides]
                                         [--scenarios 2 5 9] [--workers 2] [--json]
 
 Each record also goes to standard error as it arrives (a progress log). The record's
@@ -110,6 +111,11 @@ def main(argv: list[str] | None = None) -> None:
                              "inside the edges")
     parser.add_argument("--codegen", action="store_true",
                         help="NMPCOptions.codegen: the derivatives in compiled C (cached)")
+    parser.add_argument("--reconsider", type=int,
+                        help="RacecraftOptions.reconsider (with --planner racecraft; 1: every "
+                             "candidate solved warm every step)")
+    parser.add_argument("--keep-committed-sides", action="store_true",
+                        help="RacecraftOptions.keep_committed_sides (with --planner racecraft)")
     parser.add_argument("--delay", action="store_true",
                         help="apply each control one step late")
     parser.add_argument("--racing", action="store_true",
@@ -132,8 +138,11 @@ def main(argv: list[str] | None = None) -> None:
                                                 ("closing_time", args.closing_time),
                                                 ("commit_time", args.commit_time))
                   if value is not None}
-    racecraft = ({} if args.candidate_max_iter is None
-                 else {"candidate_max_iter": args.candidate_max_iter})
+    racecraft = {key: value for key, value in (("candidate_max_iter", args.candidate_max_iter),
+                                               ("reconsider", args.reconsider))
+                 if value is not None}
+    if args.keep_committed_sides:
+        racecraft["keep_committed_sides"] = True
     indices = list(args.scenarios or range(args.count))
     if args.racing and not args.scenarios:
         indices.append(args.count)

@@ -795,12 +795,15 @@ class Planner:
                          dtype=float)
         n_o = np.asarray(line.lateral_error(f[:, 0], f[:, 1], s_o), dtype=float)
         speed = float(np.hypot(state[3], state[4]))
-        decel = self.racecraft.brake_fraction * float(np.interp(speed, self._brake_speeds,
-                                                                self._brake_decel))
+        decel = self.racecraft.brake_fraction * self.braking(speed)
         scalars = sides.mode_scalars(side.mode, (self.car.length, self.car.width),
                                      (o.length, o.width), float(f[N, 3]), decel,
                                      self.racecraft)
         return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o]
+
+    def braking(self, speed: float) -> float:
+        """The car's straight-line braking deceleration at ``speed`` [m/s] [m/s^2]."""
+        return float(np.interp(speed, self._brake_speeds, self._brake_decel))
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
               opponents: list[Opponent] | None = None, alpha_cd: Any = None,

@@ -7,14 +7,16 @@ the left, pass on the right, or follow behind, each with the terminal safe set. 
 control step, with a target in the vicinity (T_d, as in Algorithm 1):
 
 1. A side whose room beside the target closes within ``side_lookahead`` is no candidate
-   while the ego car is still behind the target (:func:`racing_lib.overtaking.closed_sides`).
+   while the ego car is still behind the target (:func:`racing_lib.overtaking.closed_sides`);
+   with ``keep_committed_sides``, only while it can still brake in behind it too.
 2. With a stored mode for the same target, that candidate alone is solved, warm-started
    from its own previous plan; if it meets its rows (and stays on the track) it is
    applied. Every ``reconsider`` steps, or when it fails, the decision is taken afresh.
-3. Afresh, every open candidate is solved: the stored one from its own plan, the others
-   from their initial trajectories (pure pursuit towards X_t + d or X_t - d, and a
-   follower that keeps the gap), in worker processes with
-   ``OvertakingOptions.parallel``. A candidate that did not converge, broke its rows or
+3. Afresh, every open candidate is solved: the stored one and those that converged on
+   the step before from their own plans (with ``reconsider`` 1, every step: the
+   candidates stay warm), the others from their initial trajectories (pure pursuit
+   towards X_t + d or X_t - d, and a follower that keeps the gap), in worker processes
+   with ``OvertakingOptions.parallel``. A candidate that did not converge, broke its rows or
    left the track by more than ``feasibility_tol`` is dropped (counted in
    :attr:`RacecraftPlanner.dropped`). The cheapest of the rest is applied, and the stored
    mode is kept unless another is cheaper by ``switch_margin`` (the memory of Algorithm
@@ -41,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib import sides
 from racing_lib.costs import to_frame
 from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner, SideTarget
 from racing_lib.overtaking import (
@@ -139,6 +142,7 @@ class RacecraftPlanner(OvertakingPlanner):
         self.dropped = 0
         self.guarded = 0
         self._guard_run = 0  # guarded steps in a row
+        self._fresh: set[str] = set()  # candidates that converged on the last step
         self._since_decision = 0  # steps since the candidates were last all solved
 
     def _candidate_planner(self, side: str) -> Planner:
@@ -154,12 +158,12 @@ class RacecraftPlanner(OvertakingPlanner):
         return self._candidates[side]
 
     def _solve_modes(self, modes: tuple[str, ...], args: dict[str, tuple[Any, ...]],
-                     keep: str | None = None) -> dict[str, _Outcome]:
-        """Solve each mode's candidate. ``keep``'s planner continues from its own warm
-        start (its guess is None), in this process; the others start afresh from their
-        guesses, in the worker processes with ``OvertakingOptions.parallel``."""
+                     keep: set[str]) -> dict[str, _Outcome]:
+        """Solve each mode's candidate. The planners of ``keep`` continue from their own
+        warm starts (their guesses are None), in this process; the others start afresh
+        from their guesses, in the worker processes with ``OvertakingOptions.parallel``."""
         results: dict[str, _Outcome] = {}
-        pooled = [m for m in modes if m != keep] if self.overtaking.parallel else []
+        pooled = [m for m in modes if m not in keep] if self.overtaking.parallel else []
         futures: dict[str, Future] = {}
         if len(pooled) > 1:
             if self._pool is None:
@@ -172,7 +176,7 @@ class RacecraftPlanner(OvertakingPlanner):
             if m in futures:
                 continue
             planner = self._candidate_planner(m)
-            if m != keep:
+            if m not in keep:
                 planner.reset()
             plan = planner.solve(*args[m])
             results[m] = _Outcome(plan, *planner.warm_start())
@@ -229,6 +233,7 @@ class RacecraftPlanner(OvertakingPlanner):
         if near is None:
             self.memory.clear()
             self._last_target = None
+            self._fresh = set()
             plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
             return Decision(plan, None, "straight", {}, False)
         target_id = ids[seen[near]]
@@ -236,16 +241,21 @@ class RacecraftPlanner(OvertakingPlanner):
             self.memory.clear()
             if target_id != self._last_target:
                 self._last_direction = None
+                self._fresh = set()
         self._last_target = target_id
         stored = self.memory.get(target_id)
         self._since_decision += 1
         closed = self._closed(state, in_view[near])
+        if self.racecraft.keep_committed_sides and not self._can_follow(state, s0,
+                                                                        in_view[near]):
+            closed = set()
         if stored in closed:
             stored = None
         if stored is not None and self._since_decision < self.racecraft.reconsider:
             planner = self._candidate_planner(stored)
             plan = planner.solve(state, s0, u_prev, in_view, alpha_cd,
                                  side=SideTarget(stored, near))
+            self._fresh = {stored} if plan.success else set()
             if self._meets(plan):
                 self._guard_run = 0
                 self.main.adopt(*planner.warm_start())
@@ -254,6 +264,20 @@ class RacecraftPlanner(OvertakingPlanner):
             stored = None  # it broke its rows: decide afresh, without it
         return self._decide_afresh(state, s0, u_prev, in_view, seen, near, target_id,
                                    alpha_cd, stored, closed)
+
+    def _can_follow(self, state: np.ndarray, s0: float, target: Opponent) -> bool:
+        """Whether the car can still drop in behind ``target``: the follow row after a
+        brake to its speed (the terminal row of :mod:`racing_lib.sides`) holds now. A car
+        that cannot is committed to a side (see ``keep_committed_sides``)."""
+        if target.s is None:
+            return True
+        rc = self.racecraft
+        speed = float(np.hypot(state[3], state[4]))
+        decel = rc.brake_fraction * self.main.braking(speed)
+        scalars = sides.mode_scalars("follow", (self.car.length, self.car.width),
+                                     (target.length, target.width), target.speed, decel, rc)
+        delta_s = float(sides.wrapped(s0 - target.s, self.line.length))
+        return float(sides.terminal_row(delta_s, 0.0, speed, scalars, rc)) >= 0.0
 
     def _closed(self, state: np.ndarray, target: Opponent) -> set[str]:
         """The sides of ``target`` that close within ``side_lookahead`` while the ego car
@@ -268,16 +292,19 @@ class RacecraftPlanner(OvertakingPlanner):
     def _decide_afresh(self, state: np.ndarray, s0: float, u_prev: np.ndarray,
                        in_view: list[Opponent], seen: list[int], near: int, target_id: int,
                        alpha_cd: Any, stored: str | None, closed: set[str]) -> Decision:
-        """The candidates of the open modes; the stored mode (if any) continues from its
-        own plan and is kept unless another is cheaper by ``switch_margin``."""
+        """The candidates of the open modes; the stored mode (if any), and every candidate
+        that converged on the step before, continue from their own plans; the stored mode
+        is kept unless another is cheaper by ``switch_margin``."""
         target = in_view[near]
         modes = tuple(m for m in MODES if m not in closed)
+        warm = {m for m in modes if m == stored or m in self._fresh}
         args = {m: (state, s0, u_prev, in_view, alpha_cd,
-                    None if m == stored else self._guess(m, state, u_prev, target, s0),
+                    None if m in warm else self._guess(m, state, u_prev, target, s0),
                     SideTarget(m, near))
                 for m in modes}
-        results = self._solve_modes(modes, args, keep=stored)
+        results = self._solve_modes(modes, args, keep=warm)
         plans = {m: r.plan for m, r in results.items()}
+        self._fresh = {m for m in modes if plans[m].success}
         good = [m for m in modes if self._meets(plans[m])]
         self.dropped += len(modes) - len(good)
         self._since_decision = 0
@@ -307,6 +334,7 @@ class RacecraftPlanner(OvertakingPlanner):
         next step decides afresh."""
         self.guarded += 1
         self._guard_run += 1
+        self._fresh = set()
         N = self.options.horizon
         z_prev = self.main.warm_start()[0]
         if z_prev is not None and self._guard_run <= self.racecraft.guard_steps:

@@ -79,6 +79,8 @@ class RacecraftOptions:
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
+        keep_committed_sides: no side closes for a car that can no longer brake in behind
+            the target (the follow row after braking fails now) (default False).
         candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
             times that from a cold start): a candidate that needs more is dropped, where
             the planner's own limit would let a hopeless one run for seconds.
@@ -101,6 +103,7 @@ class RacecraftOptions:
     side_room_margin: float = 0.5
     candidate_max_iter: int = 30
     guard_steps: int = 5
+    keep_committed_sides: bool = False
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",

@@ -253,3 +253,21 @@ def test_body_edges_keep_the_corners_further_inside_than_the_centre_rule(oval_mi
 
     body, centre = worst_corner(True), worst_corner(False)
     assert body > 0.0 and body > centre + 0.04
+
+
+def test_a_car_that_can_no_longer_brake_in_behind_is_committed_to_its_side(oval_mincurv):
+    """The follow row after braking, evaluated now: far behind at the target's speed the
+    car can still drop in behind it; close behind and closing fast it cannot, so with
+    keep_committed_sides no side closes for it."""
+    track, line = oval_mincurv
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                               racecraft=RacecraftOptions(keep_committed_sides=True))
+    pred = predict_along(line, 60.0, 0.0, 40.0, 50, 0.04)
+    target = Opponent(*pred[0, :3], 40.0, prediction=pred, s=60.0)
+    far = start_state(line, 20.0, speed=40.0)
+    close = start_state(line, 52.0, speed=60.0)
+    assert planner._can_follow(far, 20.0, target)
+    assert not planner._can_follow(close, 52.0, target)
+    assert planner._closed(close, target)  # the oval's line hugs an edge within 2 s
+    step = planner.step(close, 52.0, np.zeros(2), [target])
+    assert step.target == 0 and set(step.candidates) == set(sides.MODES)  # none closed
