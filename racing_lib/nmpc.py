@@ -67,7 +67,7 @@ from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
 from racing_lib.tracking import LineFollower
-from racing_lib.vehicle import N_CONTROLS, N_STATES, forces, model, rk4
+from racing_lib.vehicle import N_CONTROLS, N_STATES, braking_deceleration, forces, model, rk4
 
 log = logging.getLogger(__name__)
 
@@ -513,9 +513,7 @@ class Planner:
                          np.full(2 * (N + 1), np.inf)]
         # The car's straight-line braking on a speed grid, for the terminal safe set.
         self._brake_speeds = np.arange(0.0, 121.0, 1.0)
-        zero = np.zeros_like(self._brake_speeds)
-        f = forces(self._brake_speeds, zero, zero, zero, zero - 1.0, car)
-        self._brake_decel = np.maximum(-(f["F_Rx"] + f["F_Fx"]) / car.m, 1.0)
+        self._brake_decel = np.maximum(braking_deceleration(self._brake_speeds, car), 1.0)
         if share is not None and (share.options != opt or share.line is not line
                                   or share.car != car or share.racecraft != racecraft):
             raise ValueError("a planner can share the NLPs of one with the same raceline, "

@@ -38,7 +38,7 @@ from racing_lib.costs import to_frame
 from racing_lib.nmpc import Opponent
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
-from racing_lib.vehicle import forces
+from racing_lib.vehicle import braking_deceleration
 
 
 @dataclass(frozen=True)
@@ -99,17 +99,6 @@ def cautious(forecast: np.ndarray, dt: float) -> np.ndarray:
     driven = np.minimum(np.r_[0.0, np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)], along)
     rows = [np.interp(driven, along, forecast[:, j]) for j in range(3)]
     return np.column_stack([*rows, speed])
-
-
-def braking_deceleration(speed: Any, car: VehicleParams) -> Any:
-    """The car's deceleration at D = -1 driving straight at ``speed`` [m/s] (a float or
-    an array) [m/s^2]: -(F_Rx + F_Fx) / m of Eq. 1 (:func:`racing_lib.vehicle.forces`:
-    the brakes or, with ``braking="paper"``, the drivetrain, with rolling resistance
-    and drag, no tow)."""
-    speed = np.asarray(speed, dtype=float)
-    zero = np.zeros_like(speed)
-    f = forces(speed, zero, zero, zero, zero - 1.0, car)
-    return -(f["F_Rx"] + f["F_Fx"]) / car.m
 
 
 def line_deceleration(line: Raceline, bin_width: float = 5.0) -> tuple[np.ndarray, np.ndarray]:

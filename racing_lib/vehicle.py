@@ -488,3 +488,14 @@ def steady_lateral_speed(car: VehicleParams, speed: Any, curvature: Any) -> np.n
         except ValueError:
             out[i] = np.nan
     return out
+
+
+def braking_deceleration(speed: Any, car: VehicleParams) -> Any:
+    """The car's deceleration at D = -1 driving straight at ``speed`` [m/s] (a float or
+    an array) [m/s^2]: -(F_Rx + F_Fx) / m of Eq. 1 (:func:`racing_lib.vehicle.forces`:
+    the brakes or, with ``braking="paper"``, the drivetrain, with rolling resistance
+    and drag, no tow)."""
+    speed = np.asarray(speed, dtype=float)
+    zero = np.zeros_like(speed)
+    f = forces(speed, zero, zero, zero, zero - 1.0, car)
+    return -(f["F_Rx"] + f["F_Fx"]) / car.m

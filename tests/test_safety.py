@@ -9,10 +9,9 @@ from racing_lib.params import av21
 from racing_lib.safety import (
     PlanCheck,
     SafetyOptions,
-    braking_deceleration,
     cautious,
 )
-from racing_lib.vehicle import forces
+from racing_lib.vehicle import braking_deceleration, forces
 
 CAR = av21()
 DT = 0.04
