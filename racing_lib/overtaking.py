@@ -279,15 +279,21 @@ class OvertakingPlanner:
         line, track, car: as for :class:`~racing_lib.nmpc.Planner`.
         options: the NMPC's settings (all planners share them).
         overtaking: Algorithm 1's settings.
+        share: a planner built for the same raceline, car and settings whose NLPs (and
+            compiled code) this one reuses instead of building its own (default None:
+            build them); the state (warm starts, memory, counters) stays this one's own.
     """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
                  options: NMPCOptions | None = None,
-                 overtaking: OvertakingOptions | None = None):
+                 overtaking: OvertakingOptions | None = None,
+                 share: OvertakingPlanner | None = None):
         self.line, self.track, self.car = line, track, car
         self.options = options or NMPCOptions()
         self.overtaking = overtaking or OvertakingOptions()
-        self.main = Planner(line, track, car, self.options)
+        self._share = share
+        self.main = Planner(line, track, car, self.options,
+                            share=None if share is None else share.main)
         self._candidates: dict[str, Planner] = {}
         self._pool: ProcessPoolExecutor | None = None
         self.memory: dict[int, str] = {}  # target id -> stored direction

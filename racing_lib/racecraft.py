@@ -127,6 +127,8 @@ class RacecraftPlanner(OvertakingPlanner):
             :class:`~racing_lib.overtaking.OvertakingPlanner` (``closing_time`` and
             ``commit_time`` are not used: the rows keep the side).
         racecraft: the rows' settings (default :class:`racing_lib.sides.RacecraftOptions`).
+        share: as for :class:`~racing_lib.overtaking.OvertakingPlanner`; a racecraft
+            planner's candidates' NLPs are reused too.
 
     Counters: ``dropped`` (candidates that broke their rows or did not converge),
     ``guarded`` (steps on which every candidate was dropped and the follow driver
@@ -136,8 +138,9 @@ class RacecraftPlanner(OvertakingPlanner):
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
                  options: NMPCOptions | None = None,
                  overtaking: OvertakingOptions | None = None,
-                 racecraft: RacecraftOptions | None = None):
-        super().__init__(line, track, car, options, overtaking)
+                 racecraft: RacecraftOptions | None = None,
+                 share: RacecraftPlanner | None = None):
+        super().__init__(line, track, car, options, overtaking, share)
         self.racecraft = racecraft or RacecraftOptions()
         self.dropped = 0
         self.guarded = 0
@@ -148,8 +151,10 @@ class RacecraftPlanner(OvertakingPlanner):
     def _candidate_planner(self, side: str) -> Planner:
         options = replace(self.options, max_iter=self.racecraft.candidate_max_iter)
         if not self._candidates:
-            first = Planner(self.line, self.track, self.car, options,
-                            racecraft=self.racecraft)
+            source = self._share
+            first = Planner(self.line, self.track, self.car, options, racecraft=self.racecraft,
+                            share=None if not isinstance(source, RacecraftPlanner)
+                            else source._candidate_planner(MODES[0]))
             self._candidates[MODES[0]] = first
         if side not in self._candidates:
             self._candidates[side] = Planner(self.line, self.track, self.car, options,

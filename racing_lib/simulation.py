@@ -548,7 +548,9 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     Track-limit violations are the steps with the ego car's centre closer than half its
     width to an edge; ``log.extra["corner_track_limit_violations"]`` counts the steps with
     any of its four corners beyond an edge (:func:`corners_over_edge`), which at body
-    slip reach further out.
+    slip reach further out. Where they happen: ``log.extra["collision_s"]`` and
+    ``log.extra["corner_limit_s"]``, the ego car's unwrapped arc length [m] at each
+    collision and each corner-counted step.
 
     Raises:
         GridError: the cars do not fit on the lap (:func:`check_grid`), before any work.
@@ -627,6 +629,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
     lag = int(delay)  # the plan starts this many steps from now
     tol = (racecraft or RacecraftOptions()).feasibility_tol
     corner_guess = None
+    events: dict[str, list[float]] = {"collision_s": [], "corner_limit_s": []}  # ego's s [m]
     for k in range(steps):
         # The ego car: what it sees, the tow it will feel, Algorithm 1.
         now = np.array(x)
@@ -715,6 +718,8 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
         violations += over
         over, corner_guess = corners_over_edge(track, x[0], car, dt, corner_guess)
         corner_violations += over
+        if over:
+            events["corner_limit_s"].append(s_now[0])
         corners = [car_corners(x[i], cars[i].length, cars[i].width) for i in range(n_cars)]
         for i in range(n_cars):
             for j in range(i + 1, n_cars):
@@ -722,6 +727,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                 hit = not far and rectangles_overlap(corners[i], corners[j])
                 if hit and (i, j) not in overlapping:
                     collisions += 1
+                    events["collision_s"].append(s_now[0])
                     overlapping.add((i, j))
                 elif not hit:
                     overlapping.discard((i, j))
@@ -762,6 +768,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                           "violating_plans": violating, "edge_slack_steps": edge_slack_steps,
                           "dropped_candidates": int(getattr(planner, "dropped", 0)),
                           "guarded_steps": int(getattr(planner, "guarded", 0)),
+                          **events,
                           "forecast_error": _forecast_errors(predicted, states[1:], N)})
 
 
@@ -857,17 +864,18 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
                  overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
                  clear: float = 10.0, safety: SafetyOptions | None = None,
                  racecraft: RacecraftOptions | None = None, prediction: str = "line",
-                 delay: bool = False) -> dict[str, Any]:
+                 delay: bool = False, planner: OvertakingPlanner | None = None
+                 ) -> dict[str, Any]:
     """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
     or ``max_time`` [s] is up; the manoeuvre's record (with ``safety``, the plan check of
-    :func:`race`, also its ``brake_steps``). ``racecraft``, ``prediction``, ``delay``: as
-    for :func:`race`."""
+    :func:`race`, also its ``brake_steps``). ``racecraft``, ``prediction``, ``delay``,
+    ``planner``: as for :func:`race`."""
     log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
                                                scenario.offset, defend=scenario.defend)],
                laps=100, options=options or NMPCOptions(max_opponents=1),
                overtaking=overtaking, start_s=scenario.start_s, max_time=max_time,
                stop=lambda s: s[0] - s[1] > clear, safety=safety, racecraft=racecraft,
-               prediction=prediction, delay=delay)
+               prediction=prediction, delay=delay, planner=planner)
     ahead = log.s[0] - log.s[1]
     done = bool(ahead[-1] > clear)
     summary = log.summary()
