@@ -16,7 +16,7 @@ MAKEFLAGS += --no-print-directory
 
 PYTHON ?= python3
 VENV ?= .venv
-EXTRAS ?= book,test,dev
+EXTRAS ?= book,test,dev,sweep
 BIN := $(VENV)/bin
 # Install once, then again only when pyproject.toml changes or the venv is new.
 # The stamp lives in this checkout (build/stamps/, one per venv path), so a

@@ -1,5 +1,5 @@
-# Conda (conda-forge) environment equal to `pip install -e .[book,test,dev]`:
-# the runtime dependencies of pyproject.toml and its book, test and dev extras.
+# Conda (conda-forge) environment equal to `pip install -e .[book,test,dev,sweep]`:
+# the runtime dependencies of pyproject.toml and its book, test, dev and sweep extras.
 # tests/test_packaging.py checks that the two lists name the same packages.
 #
 #   conda env create -f environment.yml && conda activate racing_lib
@@ -29,6 +29,10 @@ dependencies:
   - pyyaml>=6.0
   # dev
   - ruff>=0.5
+  # sweep (dask[distributed] on PyPI)
+  - dask>=2024.1
+  - distributed>=2024.1
+  - bokeh>=3.1
   - pip:
       # Jupyter Book 1, pinned exactly as in pyproject.toml (from PyPI, where the
       # version is spelled this way).

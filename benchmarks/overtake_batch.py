@@ -16,7 +16,12 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--prediction line|driver] [--delay] [--racing]
                                         [--body-edges] [--codegen] [--reconsider 5]
                                         [--keep-committed-sides]
-                                        [--scenarios 2 5 9] [--workers 2] [--json]
+                                        [--scenarios 2 5 9] [--workers 2]
+                                        [--out batch.sqlite] [--json]
+
+A thin call of :mod:`racing_lib.sweep`: the scenarios run on a Dask LocalCluster of
+``--workers`` processes, and with ``--out`` their records are kept in that file, so a
+stopped batch resumes where it stopped (without it, in a temporary file).
 
 Each record also goes to standard error as it arrives (a progress log). The record's
 ``corner_track_limit_violations`` counts the steps with a corner of the car over an
@@ -30,50 +35,28 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
+import tempfile
+from pathlib import Path
 from typing import Any
 
+from racing_lib.sweep import ScenarioSpec, execute
+from racing_lib.sweep_store import ResultStore
 
-def run(track_name: str, method: str, count: int, seed: int, index: int,
-        nmpc: dict[str, Any], overtaking: dict[str, Any], safety: bool,
-        slide_weight: float | None = None, planner: str = "soft",
-        prediction: str = "line", delay: bool = False,
-        racecraft: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One scenario of the batch (``index`` of ``count`` on ``seed``; ``index == count``
-    is the seed's racing scenario): its record."""
-    import numpy as np
 
-    from racing_lib import params, raceline
-    from racing_lib.nmpc import NMPCOptions
-    from racing_lib.overtaking import OvertakingOptions
-    from racing_lib.safety import SafetyOptions
-    from racing_lib.sides import RacecraftOptions
-    from racing_lib.simulation import overtake_scenarios, racing_scenario, run_overtake
-    from racing_lib.track import load
-
-    car = params.av21()
-    track = load(track_name)
-    options = (raceline.RacelineOptions() if slide_weight is None
-               else raceline.RacelineOptions(slide_weight=slide_weight))
-    line = raceline.optimise(track, car, method, options=options)
-    scenario = (racing_scenario(line, seed) if index == count
-                else overtake_scenarios(count, line, seed=seed)[index])
-    t0 = time.perf_counter()
-    record = run_overtake(line, track, car, scenario, NMPCOptions(max_opponents=1, **nmpc),
-                          OvertakingOptions(**overtaking),
-                          safety=SafetyOptions() if safety else None,
-                          racecraft=(RacecraftOptions(**(racecraft or {}))
-                                     if planner == "racecraft" else None),
-                          prediction=prediction, delay=delay)
-    log = record.pop("log")
-    record.pop("scenario")
-    record.update(seed=seed, scenario=index, racing=scenario.defend,
-                  wall_s=round(time.perf_counter() - t0, 1),
-                  solve_ms_median=round(1e3 * float(np.median(log.solve_s)), 1),
-                  solve_ms_p95=round(1e3 * float(np.percentile(log.solve_s, 95)), 1),
-                  closest_m=round(record["closest_m"], 2))
-    return record
+def _specs(args: argparse.Namespace, nmpc: dict[str, Any], overtaking: dict[str, Any],
+           racecraft: dict[str, Any]) -> list[tuple[int, ScenarioSpec]]:
+    """Each scenario's number in the batch (``count`` for the seed's racing scenario) and
+    its spec."""
+    indices = list(args.scenarios or range(args.count))
+    if args.racing and not args.scenarios:
+        indices.append(args.count)
+    common = {"track": args.track, "method": args.method, "planner": args.planner,
+              "prediction": args.prediction, "safety": args.safety, "delay": args.delay,
+              "slide_weight": args.slide_weight, "nmpc": nmpc, "overtaking": overtaking,
+              "racecraft": racecraft if args.planner == "racecraft" else {}}
+    return [(i, ScenarioSpec(kind="racing" if i == args.count else "passing", seed=seed,
+                             index=0 if i == args.count else i, **common))
+            for seed in args.seeds for i in indices]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -122,6 +105,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="add each seed's racing scenario (an opponent as fast as the ego "
                              "car that defends the inside) as scenario number COUNT")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", help="keep the records in this SQLite file (resumable)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     nmpc = {key: value for key, value in (("horizon", args.horizon),
@@ -143,18 +127,29 @@ def main(argv: list[str] | None = None) -> None:
                  if value is not None}
     if args.keep_committed_sides:
         racecraft["keep_committed_sides"] = True
-    indices = list(args.scenarios or range(args.count))
-    if args.racing and not args.scenarios:
-        indices.append(args.count)
-    jobs = [(args.track, args.method, args.count, seed, i, nmpc, overtaking, args.safety,
-             args.slide_weight, args.planner, args.prediction, args.delay, racecraft)
-            for seed in args.seeds for i in indices]
+    numbered = _specs(args, nmpc, overtaking, racecraft)
+
+    def progress(record: dict[str, Any]) -> None:  # each record as it arrives: a log
+        print(json.dumps(record, default=str), file=sys.stderr, flush=True)
+
+    with tempfile.TemporaryDirectory() as scratch:
+        out = Path(args.out) if args.out else Path(scratch) / "batch.sqlite"
+        with ResultStore(out) as store:
+            done = execute([spec for _, spec in numbered], store, workers=args.workers,
+                           progress=False, on_record=progress)
+    by_key = {r["key"]: r for r in done.records}
     rows = []
-    with ProcessPoolExecutor(args.workers) as pool:
-        # Each record on stderr as it arrives: a progress log that survives a stop.
-        for r in pool.map(run, *zip(*jobs, strict=True)):
-            rows.append(r)
-            print(json.dumps(r, default=str), file=sys.stderr, flush=True)
+    for number, spec in numbered:
+        record = dict(by_key[spec.key()])
+        if record.get("error"):
+            raise SystemExit(f"overtake_batch: seed {spec.seed} scenario {number}: "
+                             f"{record['error']}")
+        record.update(scenario=number, racing=spec.kind == "racing")
+        for key in ("key", "error", "kind", "track", "index", "method", "planner",
+                    "prediction", "safety", "delay", "max_time", "laps", "opponents",
+                    "slide_weight", "nmpc", "overtaking", "racecraft"):
+            record.pop(key, None)
+        rows.append(record)
     if args.json:
         print(json.dumps(rows, indent=1, default=str))
         return

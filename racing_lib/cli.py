@@ -37,7 +37,7 @@ EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
 
 # Subcommands that report their progress on stderr by default.
-PROGRESS = {"raceline", "lap", "race", "bench"}
+PROGRESS = {"raceline", "lap", "race", "bench", "sweep"}
 
 # The library's size limits of a track (racing_lib.track.MAX_LENGTH_KM, MAX_POINTS),
 # repeated for the help text so that `racing-lib --help` does not import numpy.
@@ -522,6 +522,11 @@ def _add_subcommands(sub: Any) -> None:
                         "own driver (racing_lib.forecast)")
     p.add_argument("--delay", action="store_true",
                    help="apply each control one step late, planned from the predicted state")
+
+    from racing_lib.sweep_cli import add_parser, cmd_sweep
+
+    add_parser(add("sweep", "race many seeded scenarios on Dask, each record stored as it "
+                   "finishes (resumable)", cmd_sweep))
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=None,

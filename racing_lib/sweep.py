@@ -368,7 +368,7 @@ def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any
         import dask
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        raise SweepError("sweeps need Dask: pip install 'racing_lib[sweep]'") from exc
+        raise SweepError("sweeps need Dask: pip install 'racing_lib[sweep]' (dask, distributed)") from exc
     if scheduler is not None:
         try:
             return stack.enter_context(Client(scheduler, timeout="5s"))
@@ -379,7 +379,9 @@ def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any
     if count < 1:
         raise SweepError(f"workers must be >= 1, got {count}")
     # Not daemonic, so that a planner with parallel candidates can start its own workers.
-    stack.enter_context(dask.config.set({"distributed.worker.daemon": False}))
+    # No statistical profiler: its stack sampling every 10 ms costs the solves time.
+    stack.enter_context(dask.config.set({"distributed.worker.daemon": False,
+                                         "distributed.worker.profile.enabled": False}))
     cluster = stack.enter_context(LocalCluster(
         n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":8787",
         silence_logs=logging.ERROR))
