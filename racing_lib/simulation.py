@@ -859,23 +859,33 @@ def racing_scenario(line: Raceline, seed: int = 0) -> OvertakeScenario:
                             speed_fraction=RACING_SPEED_FRACTION, offset=0.0, defend=True)
 
 
+def slipstream_scenario(line: Raceline, seed: int = 0) -> OvertakeScenario:
+    """A reproducible scenario against an equal car: the same car on the raceline at the
+    raceline's full speed, 20 to 60 m ahead of the ego car, anywhere on the lap (the tow
+    is the only way past, as between equal cars on an oval)."""
+    rng = np.random.default_rng([seed, 2])
+    return OvertakeScenario(start_s=float(rng.uniform(0.0, line.length)),
+                            gap=float(rng.uniform(20.0, 60.0)), speed_fraction=1.0,
+                            offset=0.0)
+
+
 def run_overtake(line: Raceline, track: Track, car: VehicleParams,
                  scenario: OvertakeScenario, options: NMPCOptions | None = None,
                  overtaking: OvertakingOptions | None = None, max_time: float = 20.0,
                  clear: float = 10.0, safety: SafetyOptions | None = None,
                  racecraft: RacecraftOptions | None = None, prediction: str = "line",
-                 delay: bool = False, planner: OvertakingPlanner | None = None
-                 ) -> dict[str, Any]:
+                 delay: bool = False, planner: OvertakingPlanner | None = None,
+                 drafting: bool = True) -> dict[str, Any]:
     """Race one scenario until the ego car is ``clear`` metres ahead (the pass is done)
     or ``max_time`` [s] is up; the manoeuvre's record (with ``safety``, the plan check of
     :func:`race`, also its ``brake_steps``). ``racecraft``, ``prediction``, ``delay``,
-    ``planner``: as for :func:`race`."""
+    ``planner``, ``drafting``: as for :func:`race`."""
     log = race(line, track, car, [OpponentSpec(scenario.gap, scenario.speed_fraction,
                                                scenario.offset, defend=scenario.defend)],
                laps=100, options=options or NMPCOptions(max_opponents=1),
                overtaking=overtaking, start_s=scenario.start_s, max_time=max_time,
                stop=lambda s: s[0] - s[1] > clear, safety=safety, racecraft=racecraft,
-               prediction=prediction, delay=delay, planner=planner)
+               prediction=prediction, delay=delay, planner=planner, drafting=drafting)
     ahead = log.s[0] - log.s[1]
     done = bool(ahead[-1] > clear)
     summary = log.summary()

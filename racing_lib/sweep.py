@@ -39,7 +39,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,12 +54,16 @@ __all__ = ["KINDS", "ScenarioSpec", "SweepError", "SweepResult", "execute", "run
 log = logging.getLogger(__name__)
 
 #: What a scenario races: ``passing``, one of chapter 6's seeded passing manoeuvres
-#: (:func:`racing_lib.simulation.overtake_scenarios`); ``racing``, the seed's opponent as
-#: fast as the ego car that defends the inside (:func:`~racing_lib.simulation.racing_scenario`);
-#: ``race``, laps against seeded opponents (:func:`~racing_lib.simulation.seeded_opponents`).
-KINDS = ("passing", "racing", "race")
+#: (:func:`racing_lib.simulation.overtake_scenarios`); ``slipstream``, the same car ahead
+#: at the raceline's full speed (:func:`~racing_lib.simulation.slipstream_scenario`);
+#: ``race``, laps against seeded opponents (:func:`~racing_lib.simulation.seeded_opponents`);
+#: ``racing``, the seed's opponent as fast as the ego car's ceiling that defends the inside
+#: (:func:`~racing_lib.simulation.racing_scenario`).
+KINDS = ("passing", "slipstream", "race", "racing")
 PLANNERS = ("soft", "racecraft")
 PREDICTIONS = ("line", "driver")
+#: In every key: bump it when a spec's default changes what a scenario does.
+SPEC_VERSION = 1
 #: Settings each worker keeps built, least recently used dropped first.
 CONTEXTS_KEPT = 4
 
@@ -92,6 +96,9 @@ class ScenarioSpec:
         opponents: seeded opponents in a ``race``, 1 to 5 (default 3).
         slide_weight: the raceline's ``RacelineOptions.slide_weight`` (default None:
             the library's default).
+        drafting: every car feels the tow of the car ahead (default True; False:
+            alpha_cd = 1 for all).
+        drafting_cost: the NMPC's drafting term C_dt (default True; False: k_dt = 0).
         nmpc, overtaking, racecraft: fields of :class:`~racing_lib.nmpc.NMPCOptions`,
             :class:`~racing_lib.overtaking.OvertakingOptions` and
             :class:`~racing_lib.sides.RacecraftOptions` that differ from their defaults
@@ -111,6 +118,8 @@ class ScenarioSpec:
     laps: int = 5
     opponents: int = 3
     slide_weight: float | None = None
+    drafting: bool = True
+    drafting_cost: bool = True
     nmpc: dict[str, Any] = field(default_factory=dict)
     overtaking: dict[str, Any] = field(default_factory=dict)
     racecraft: dict[str, Any] = field(default_factory=dict)
@@ -157,18 +166,24 @@ class ScenarioSpec:
         return cls(**{k: v for k, v in values.items() if k in _fields(cls)})
 
     def key(self) -> str:
-        """A stable hash of what decides the scenario's outcome: the spec (a CSV track by
-        its content) and the versions of racing_lib, CasADi, NumPy and SciPy."""
+        """A stable hash of what decides the scenario's outcome: the fields that differ
+        from their defaults (a CSV track by its content), :data:`SPEC_VERSION` and the
+        versions of racing_lib, CasADi, NumPy and SciPy. A field added later with a
+        default that keeps the old behaviour leaves the stored keys as they were."""
         from racing_lib.cache import versions
 
-        values = self.to_dict() | {"track": _track_identity(self.track)}
-        text = json.dumps({"spec": values, "versions": versions()}, sort_keys=True)
+        defaults = ScenarioSpec()
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                  if getattr(self, f.name) != getattr(defaults, f.name)}
+        values["track"] = _track_identity(self.track)
+        text = json.dumps({"spec": values, "format": SPEC_VERSION, "versions": versions()},
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
     def settings_key(self) -> str:
         """The hash of what a worker builds for this spec (track, raceline, planner)."""
         values = {k: getattr(self, k) for k in ("method", "planner", "slide_weight", "nmpc",
-                                                 "overtaking", "racecraft")}
+                                                 "overtaking", "racecraft", "drafting_cost")}
         values["track"] = _track_identity(self.track)
         values["one_opponent"] = self.kind != "race"
         return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
@@ -255,6 +270,8 @@ def _context(spec: ScenarioSpec) -> tuple[_Context, bool]:
                     else raceline.RacelineOptions(slide_weight=spec.slide_weight))
     line = raceline.optimise(track, car, spec.method, options=line_options)
     nmpc = ({"max_opponents": 1} if spec.kind != "race" else {}) | spec.nmpc
+    if not spec.drafting_cost:
+        nmpc["weights"] = replace(NMPCOptions(**nmpc).weights, k_dt=0.0)
     options, overtaking = NMPCOptions(**nmpc), OvertakingOptions(**spec.overtaking)
     racecraft = RacecraftOptions(**spec.racecraft) if spec.planner == "racecraft" else None
     prototype = (RacecraftPlanner(line, track, car, options, overtaking, racecraft)
@@ -287,6 +304,7 @@ def run(spec: ScenarioSpec) -> dict[str, Any]:
         racing_scenario,
         run_overtake,
         seeded_opponents,
+        slipstream_scenario,
     )
 
     spec.check()
@@ -299,7 +317,8 @@ def run(spec: ScenarioSpec) -> dict[str, Any]:
     t0 = time.perf_counter()
     if spec.kind == "race":
         race_log = race(line, context.track, context.car,
-                        seeded_opponents(spec.opponents, spec.seed), laps=spec.laps, **common)
+                        seeded_opponents(spec.opponents, spec.seed), laps=spec.laps,
+                        drafting=spec.drafting, **common)
         summary = race_log.summary()
         record = {key: summary[key] for key in (
             "collisions", "track_limit_violations", "corner_track_limit_violations",
@@ -307,10 +326,12 @@ def run(spec: ScenarioSpec) -> dict[str, Any]:
             "overtakes", "passed_by", "final_positions", "lap_times_s")}
         record["passed"] = summary["final_positions"][0] == 1
     else:
-        scenario = (racing_scenario(line, spec.seed) if spec.kind == "racing"
-                    else overtake_scenarios(spec.index + 1, line, seed=spec.seed)[spec.index])
+        scenario = {"racing": racing_scenario, "slipstream": slipstream_scenario}.get(
+            spec.kind, lambda line, seed: overtake_scenarios(spec.index + 1, line,
+                                                             seed=seed)[spec.index])(
+            line, spec.seed)
         record = run_overtake(line, context.track, context.car, scenario,
-                              max_time=spec.max_time, **common)
+                              max_time=spec.max_time, drafting=spec.drafting, **common)
         race_log = record.pop("log")
         record.pop("scenario")
         record.update(start_s=round(scenario.start_s, 2), gap_m=round(scenario.gap, 2),
@@ -323,6 +344,7 @@ def run(spec: ScenarioSpec) -> dict[str, Any]:
         solve_ms_p95=round(float(np.percentile(solve_ms, 95)), 1) if len(solve_ms) else None,
         collision_s=[round(s % line.length, 1) for s in race_log.extra["collision_s"]],
         corner_limit_s=[round(s % line.length, 1) for s in race_log.extra["corner_limit_s"]],
+        alpha_cd_min=round(float(race_log.alpha_cd[0].min()), 3) if solve_ms.size else None,
         wall_s=round(time.perf_counter() - t0, 2),
         build_s=round(context.build_s, 2) if built else 0.0)
     return record
@@ -368,7 +390,8 @@ def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any
         import dask
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        raise SweepError("sweeps need Dask: pip install 'racing_lib[sweep]' (dask, distributed)") from exc
+        raise SweepError("sweeps need Dask: pip install 'racing_lib[sweep]' (dask, "
+                         "distributed)") from exc
     if scheduler is not None:
         try:
             return stack.enter_context(Client(scheduler, timeout="5s"))

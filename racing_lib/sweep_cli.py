@@ -26,7 +26,8 @@ LAPS = Number("--laps", whole=True, lo=1, hi=100)
 OPPONENTS = Number("--opponents", whole=True, lo=1, hi=5)
 _RANGE = re.compile(r"([0-9]+)-([0-9]+)")
 MAX_SEEDS = 100_000
-KINDS = ("passing", "racing", "race")  # racing_lib.sweep.KINDS, without importing numpy
+# racing_lib.sweep.KINDS, repeated so that `racing-lib --help` does not import numpy
+KINDS = ("passing", "slipstream", "race", "racing")
 
 
 def read_seeds(tokens: list[str]) -> list[int]:
@@ -56,9 +57,10 @@ def read_seeds(tokens: list[str]) -> list[int]:
 def add_parser(p: argparse.ArgumentParser) -> None:
     """The options of ``racing-lib sweep``."""
     p.add_argument("--kind", choices=KINDS, default="passing",
-                   help="passing: chapter 6's seeded passing scenarios (default); racing: "
-                        "each seed's opponent as fast as the ego car, defending the "
-                        "inside; race: laps against seeded opponents")
+                   help="passing: chapter 6's seeded passing scenarios (default); "
+                        "slipstream: the same car ahead at the raceline's full speed; race: "
+                        "laps against seeded opponents; racing: an opponent as fast as the "
+                        "ego car's ceiling, defending the inside")
     p.add_argument("--track", nargs="+", default=["road"], metavar="NAME|FILE",
                    help="built-in names or racetrack-database CSV files (default road)")
     p.add_argument("--seeds", nargs="+", default=["0"], metavar="S",
@@ -90,7 +92,9 @@ def add_parser(p: argparse.ArgumentParser) -> None:
                        ("--body-edges", "keep the body, not only the centre, inside the "
                                         "edges"),
                        ("--safety", "check every plan before it is applied"),
-                       ("--delay", "apply each control one step late")):
+                       ("--delay", "apply each control one step late"),
+                       ("--no-drafting", "no tow for any car (alpha_cd = 1)"),
+                       ("--no-drafting-cost", "no drafting term C_dt in the NMPC")):
         p.add_argument(flag, action="store_true", help=text)
 
 
@@ -106,7 +110,9 @@ def _specs(args: argparse.Namespace) -> list[Any]:
         nmpc["body_edges"] = True
     settings: dict[str, Any] = {"method": args.method, "planner": args.planner,
                                 "prediction": args.prediction, "safety": args.safety,
-                                "delay": args.delay, "nmpc": nmpc}
+                                "delay": args.delay, "nmpc": nmpc,
+                                "drafting": not args.no_drafting,
+                                "drafting_cost": not args.no_drafting_cost}
     for name in ("max_time", "laps", "opponents"):
         if getattr(args, name) is not None:
             settings[name] = getattr(args, name)

@@ -49,10 +49,13 @@ def test_keys_are_stable_and_follow_what_decides_the_outcome(tmp_path):
     copy.write_text(copy.read_text() + "\n# changed\n")
     assert ScenarioSpec(track=CLUB).key() != ScenarioSpec(track=str(copy)).key()
     assert ScenarioSpec.from_dict(a.to_dict()) == a
+    # Fields at their defaults stay out of the key: a field added later keeps old keys.
+    assert ScenarioSpec(drafting=True).key() == ScenarioSpec().key()
+    assert ScenarioSpec(drafting=False).key() != ScenarioSpec().key()
 
 
 @pytest.mark.parametrize(("spec", "message"), [
-    (ScenarioSpec(kind="slalom"), "scenario kind must be one of passing, racing, race"),
+    (ScenarioSpec(kind="slalom"), "scenario kind must be one of passing, slipstream, race, racing"),
     (ScenarioSpec(seed=-1), "scenario seed must be a whole number >= 0"),
     (ScenarioSpec(kind="racing", index=2), "a racing scenario has one per seed: index 0"),
     (ScenarioSpec(nmpc={"horizont": 20}), "horizont not a field of NMPCOptions"),
@@ -240,3 +243,12 @@ def test_a_scenario_that_raises_is_stored_with_its_error_and_the_sweep_goes_on(t
     assert by_index[1]["error"] and "\n" not in by_index[1]["error"]
     assert json.dumps(totals(done.records))  # plain JSON values
     assert totals(done.records)["errors"] == 1
+
+
+@pytest.mark.slow
+def test_the_slipstream_kind_races_the_same_car_and_drafting_can_be_switched_off(cache):
+    towed = sweep.run(ScenarioSpec(kind="slipstream", track=CLUB, **SHORT))
+    still = sweep.run(ScenarioSpec(kind="slipstream", track=CLUB, drafting=False, **SHORT))
+    assert towed["opponent_speed_fraction"] == 1.0 and 20 <= towed["gap_m"] <= 60
+    assert towed["alpha_cd_min"] <= 1.0 and still["alpha_cd_min"] == 1.0
+    assert towed["collisions"] == 0 and towed["start_s"] == still["start_s"]
