@@ -252,3 +252,15 @@ def test_the_slipstream_kind_races_the_same_car_and_drafting_can_be_switched_off
     assert towed["opponent_speed_fraction"] == 1.0 and 20 <= towed["gap_m"] <= 60
     assert towed["alpha_cd_min"] <= 1.0 and still["alpha_cd_min"] == 1.0
     assert towed["collisions"] == 0 and towed["start_s"] == still["start_s"]
+
+
+@pytest.mark.slow
+def test_the_race_kind_drives_its_laps_against_seeded_opponents(cache):
+    record = sweep.run(ScenarioSpec(kind="race", track=CLUB, method="mincurv", laps=1,
+                                    opponents=1))
+    assert len(record["lap_times_s"][0]) == 1 and len(record["final_positions"]) == 2
+    assert record["passed"] == (record["final_positions"][0] == 1)
+    # The opponent starts ahead: the ego car finishes first if it passed it once more
+    # than it was passed.
+    assert record["passed"] == (record["overtakes"] - record["passed_by"] == 1)
+    assert record["solves"] > 500
