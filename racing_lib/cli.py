@@ -33,7 +33,7 @@ from typing import Any, NoReturn
 from racing_lib.errors import InputError, read_number
 from racing_lib.params import BRAKING_MODELS
 
-EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
 
 # Subcommands that report their progress on stderr by default.
@@ -523,10 +523,9 @@ def _add_subcommands(sub: Any) -> None:
     p.add_argument("--delay", action="store_true",
                    help="apply each control one step late, planned from the predicted state")
 
-    from racing_lib.sweep_cli import add_parser, cmd_sweep
-
-    add_parser(add("sweep", "race many seeded scenarios on Dask, each record stored as it "
-                   "finishes (resumable)", cmd_sweep))
+    from racing_lib import sweep_cli  # its own module: cli.py keeps under 600 lines
+    sweep_cli.add_parser(add("sweep", "race many seeded scenarios on Dask, each record "
+                             "stored as it finishes (resumable)", sweep_cli.cmd_sweep))
 
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=None,
@@ -568,6 +567,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _read_numbers(args)
         result = args.func(args)
+    except KeyboardInterrupt:
+        print(f"racing-lib {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
             raise
@@ -575,7 +577,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         library_log.removeHandler(handler)
     _emit(result, args.json)
-    return EXIT_OK
+    return getattr(args, "exit_status", EXIT_OK)  # a command's own status (sweep's errors)
 
 
 def _report(command: str, exc: Exception) -> int:

@@ -29,193 +29,43 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
+import asyncio
 import hashlib
-import json
 import logging
 import os
+import socket
 import sys
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from racing_lib.errors import InputError
+from racing_lib.sweep_spec import (
+    KINDS,
+    ScenarioSpec,
+    SweepError,
+    check_all,
+    planner_options,
+    scenarios,
+)
 from racing_lib.sweep_store import ResultStore
 
-__all__ = ["KINDS", "ScenarioSpec", "SweepError", "SweepResult", "execute", "run",
-           "scenarios", "totals", "upper_bound"]
+__all__ = ["KINDS", "ScenarioSpec", "SweepError", "SweepResult", "code_version", "execute",
+           "run", "scenarios", "totals", "upper_bound"]
 
 log = logging.getLogger(__name__)
 
-#: What a scenario races: ``passing``, one of chapter 6's seeded passing manoeuvres
-#: (:func:`racing_lib.simulation.overtake_scenarios`); ``slipstream``, the same car ahead
-#: at the raceline's full speed (:func:`~racing_lib.simulation.slipstream_scenario`);
-#: ``race``, laps against seeded opponents (:func:`~racing_lib.simulation.seeded_opponents`);
-#: ``racing``, the seed's opponent as fast as the ego car's ceiling that defends the inside
-#: (:func:`~racing_lib.simulation.racing_scenario`).
-KINDS = ("passing", "slipstream", "race", "racing")
-PLANNERS = ("soft", "racecraft")
-PREDICTIONS = ("line", "driver")
-#: In every key: bump it when a spec's default changes what a scenario does.
-SPEC_VERSION = 1
+#: The dashboard's port of a LocalCluster (Dask's usual one); a free one when it is taken.
+DASHBOARD_PORT = 8787
 #: Settings each worker keeps built, least recently used dropped first.
 CONTEXTS_KEPT = 4
-
-
-class SweepError(InputError):
-    """A sweep cannot start: a bad spec or a scheduler that does not answer."""
-
-
-def _fields(cls: type) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls)}
-
-
-@dataclass(frozen=True)
-class ScenarioSpec:
-    """One scenario of a sweep: what is raced and with which planner.
-
-    Attributes:
-        kind: one of :data:`KINDS` (default ``"passing"``).
-        track: a built-in track's name or a CSV file's path (default ``"road"``).
-        seed: the scenario batch's seed (default 0).
-        index: the scenario's index in its seed's batch; 0 for ``racing`` and ``race``.
-        method: the raceline's method, ``"mintime"`` or ``"mincurv"`` (default mintime).
-        planner: ``"soft"`` (Algorithm 1 with the soft keep-out wall, the default) or
-            ``"racecraft"`` (:mod:`racing_lib.racecraft`).
-        prediction: the opponents' forecast, ``"line"`` (default) or ``"driver"``.
-        safety: check every plan (:mod:`racing_lib.safety`; default False).
-        delay: apply each control one step late (default False).
-        max_time: simulated time of a passing or racing scenario [s] (default 20).
-        laps: the ego car's laps in a ``race`` (default 5).
-        opponents: seeded opponents in a ``race``, 1 to 5 (default 3).
-        slide_weight: the raceline's ``RacelineOptions.slide_weight`` (default None:
-            the library's default).
-        drafting: every car feels the tow of the car ahead (default True; False:
-            alpha_cd = 1 for all).
-        drafting_cost: the NMPC's drafting term C_dt (default True; False: k_dt = 0).
-        nmpc, overtaking, racecraft: fields of :class:`~racing_lib.nmpc.NMPCOptions`,
-            :class:`~racing_lib.overtaking.OvertakingOptions` and
-            :class:`~racing_lib.sides.RacecraftOptions` that differ from their defaults
-            (passing and racing scenarios hold one opponent: ``max_opponents`` 1).
-    """
-
-    kind: str = "passing"
-    track: str = "road"
-    seed: int = 0
-    index: int = 0
-    method: str = "mintime"
-    planner: str = "soft"
-    prediction: str = "line"
-    safety: bool = False
-    delay: bool = False
-    max_time: float = 20.0
-    laps: int = 5
-    opponents: int = 3
-    slide_weight: float | None = None
-    drafting: bool = True
-    drafting_cost: bool = True
-    nmpc: dict[str, Any] = field(default_factory=dict)
-    overtaking: dict[str, Any] = field(default_factory=dict)
-    racecraft: dict[str, Any] = field(default_factory=dict)
-
-    def check(self) -> None:
-        """Raise :class:`SweepError` (one line) for a spec that cannot run."""
-        from racing_lib.nmpc import NMPCOptions
-        from racing_lib.overtaking import OvertakingOptions
-        from racing_lib.sides import RacecraftOptions
-
-        choices = (("kind", KINDS), ("planner", PLANNERS), ("prediction", PREDICTIONS),
-                   ("method", ("mintime", "mincurv")))
-        for name, allowed in choices:
-            if getattr(self, name) not in allowed:
-                raise SweepError(f"scenario {name} must be one of {', '.join(allowed)}, "
-                                 f"got {getattr(self, name)!r}")
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise SweepError(f"scenario seed must be a whole number >= 0, got {self.seed!r}")
-        if not (isinstance(self.index, int) and self.index >= 0):
-            raise SweepError(f"scenario index must be a whole number >= 0, got {self.index!r}")
-        if self.kind != "passing" and self.index != 0:
-            raise SweepError(f"a {self.kind} scenario has one per seed: index 0, "
-                             f"got {self.index}")
-        if not 0 < self.max_time <= 3600:
-            raise SweepError(f"max_time must be in (0, 3600] s, got {self.max_time}")
-        if self.kind == "race" and not (1 <= self.laps <= 100 and 1 <= self.opponents <= 5):
-            raise SweepError(f"a race needs 1 to 100 laps and 1 to 5 opponents, got "
-                             f"{self.laps} laps and {self.opponents} opponents")
-        for name, cls in (("nmpc", NMPCOptions), ("overtaking", OvertakingOptions),
-                          ("racecraft", RacecraftOptions)):
-            unknown = sorted(set(getattr(self, name)) - _fields(cls))
-            if unknown:
-                raise SweepError(f"scenario {name} settings: {', '.join(unknown)} not a "
-                                 f"field of {cls.__name__}")
-        _track_identity(self.track)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The spec as plain JSON values."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> ScenarioSpec:
-        """The spec of :meth:`to_dict`'s values."""
-        return cls(**{k: v for k, v in values.items() if k in _fields(cls)})
-
-    def key(self) -> str:
-        """A stable hash of what decides the scenario's outcome: the fields that differ
-        from their defaults (a CSV track by its content), :data:`SPEC_VERSION` and the
-        versions of racing_lib, CasADi, NumPy and SciPy. A field added later with a
-        default that keeps the old behaviour leaves the stored keys as they were."""
-        from racing_lib.cache import versions
-
-        defaults = ScenarioSpec()
-        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                  if getattr(self, f.name) != getattr(defaults, f.name)}
-        values["track"] = _track_identity(self.track)
-        text = json.dumps({"spec": values, "format": SPEC_VERSION, "versions": versions()},
-                          sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:24]
-
-    def settings_key(self) -> str:
-        """The hash of what a worker builds for this spec (track, raceline, planner)."""
-        values = {k: getattr(self, k) for k in ("method", "planner", "slide_weight", "nmpc",
-                                                 "overtaking", "racecraft", "drafting_cost")}
-        values["track"] = _track_identity(self.track)
-        values["one_opponent"] = self.kind != "race"
-        return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
-
-
-def _track_identity(track: str) -> str:
-    """A built-in track by its name, a CSV file by the SHA-256 of its bytes."""
-    from racing_lib.track import builtin_tracks
-
-    if track.strip().lower() in builtin_tracks():
-        return track.strip().lower()
-    path = Path(track)
-    if not path.is_file():
-        raise SweepError(f"no built-in track or file named {track!r}; built-in tracks: "
-                         f"{', '.join(builtin_tracks())}")
-    return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def scenarios(kind: str = "passing", tracks: Iterable[str] = ("road",),
-              seeds: Iterable[int] = (0,), count: int = 20, **settings: Any
-              ) -> list[ScenarioSpec]:
-    """The specs of a sweep: ``count`` scenarios (indices 0 to count - 1; one for the
-    ``racing`` and ``race`` kinds) of each seed on each track, with ``settings`` (the
-    other fields of :class:`ScenarioSpec`) for all of them; each spec is checked."""
-    if count < 1:
-        raise SweepError(f"count must be >= 1, got {count}")
-    per_seed = range(count) if kind == "passing" else range(1)
-    specs = [ScenarioSpec(kind=kind, track=track, seed=seed, index=i, **settings)
-             for track in tracks for seed in seeds for i in per_seed]
-    for spec in specs:
-        spec.check()
-    return specs
 
 
 # ---- one scenario, on a worker ------------------------------------------------------
@@ -257,10 +107,8 @@ def _context(spec: ScenarioSpec) -> tuple[_Context, bool]:
         _CONTEXTS.move_to_end(key)
         return _CONTEXTS[key], False
     from racing_lib import params, raceline
-    from racing_lib.nmpc import NMPCOptions
-    from racing_lib.overtaking import OvertakingOptions, OvertakingPlanner
+    from racing_lib.overtaking import OvertakingPlanner
     from racing_lib.racecraft import RacecraftPlanner
-    from racing_lib.sides import RacecraftOptions
     from racing_lib.track import load
 
     t0 = time.perf_counter()
@@ -269,11 +117,7 @@ def _context(spec: ScenarioSpec) -> tuple[_Context, bool]:
     line_options = (raceline.RacelineOptions() if spec.slide_weight is None
                     else raceline.RacelineOptions(slide_weight=spec.slide_weight))
     line = raceline.optimise(track, car, spec.method, options=line_options)
-    nmpc = ({"max_opponents": 1} if spec.kind != "race" else {}) | spec.nmpc
-    if not spec.drafting_cost:
-        nmpc["weights"] = replace(NMPCOptions(**nmpc).weights, k_dt=0.0)
-    options, overtaking = NMPCOptions(**nmpc), OvertakingOptions(**spec.overtaking)
-    racecraft = RacecraftOptions(**spec.racecraft) if spec.planner == "racecraft" else None
+    options, overtaking, racecraft = planner_options(spec)
     prototype = (RacecraftPlanner(line, track, car, options, overtaking, racecraft)
                  if racecraft is not None
                  else OvertakingPlanner(line, track, car, options, overtaking))
@@ -346,19 +190,40 @@ def run(spec: ScenarioSpec) -> dict[str, Any]:
         corner_limit_s=[round(s % line.length, 1) for s in race_log.extra["corner_limit_s"]],
         alpha_cd_min=round(float(race_log.alpha_cd[0].min()), 3) if solve_ms.size else None,
         wall_s=round(time.perf_counter() - t0, 2),
-        build_s=round(context.build_s, 2) if built else 0.0)
+        build_s=round(context.build_s, 2) if built else 0.0,
+        code=code_version())
     return record
+
+
+_ONE_AT_A_TIME = threading.Lock()  # a worker of several threads runs one scenario at once
 
 
 def _run_safely(spec_values: dict[str, Any]) -> tuple[dict[str, Any] | None, str | None, float]:
     """:func:`run` on a worker: the record or the error's one-line text, and the seconds
     the worker spent on it (for the engine's overhead)."""
-    t0 = time.perf_counter()
-    try:
-        record, error = run(ScenarioSpec.from_dict(spec_values)), None
-    except Exception as exc:  # stored with the scenario; the sweep goes on
-        record, error = None, _one_line(exc)
-    return record, error, time.perf_counter() - t0
+    with _ONE_AT_A_TIME:  # the kept planners are not for two threads at once
+        t0 = time.perf_counter()
+        try:
+            record, error = run(ScenarioSpec.from_dict(spec_values)), None
+        except Exception as exc:  # stored with the scenario; the sweep goes on
+            record, error = None, _one_line(exc)
+        return record, error, time.perf_counter() - t0
+
+
+@cache
+def code_version() -> str:
+    """The SHA-256 (16 hex digits) of racing_lib's Python sources: which code computed a
+    record (keys name the scenario, not the code)."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _versions() -> tuple[str, dict[str, str]]:
+    from racing_lib.cache import versions
+
+    return code_version(), versions()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -370,17 +235,28 @@ def _one_line(exc: BaseException) -> str:
 
 @dataclass
 class SweepResult:
-    """What :func:`execute` did: ``computed`` scenarios run now, ``skipped`` found in the
-    store, ``records`` of every spec asked for, ``worker_s`` the workers' seconds per
-    computed scenario, ``wall_s`` the sweep's time (cluster start included) and
-    ``startup_s`` the cluster's start-up."""
+    """What :func:`execute` did.
+
+    Attributes:
+        computed: scenarios run now and stored (with their record or their error).
+        skipped: scenarios found in the store.
+        records: the stored records of every spec asked for.
+        lost: scenarios whose workers kept dying, or that were cancelled: not stored,
+            so that the next run computes them.
+        worker_s: the workers' seconds per computed scenario.
+        startup_s: the cluster's start-up [s]; 0 when nothing was computed.
+        run_s: from the first submission to the last record stored [s].
+        wall_s: the whole call, cluster start and shutdown included [s].
+    """
 
     computed: int
     skipped: int
     records: list[dict[str, Any]]
+    lost: int = 0
     worker_s: list[float] = field(default_factory=list)
-    wall_s: float = 0.0
     startup_s: float = 0.0
+    run_s: float = 0.0
+    wall_s: float = 0.0
 
 
 def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any:
@@ -394,11 +270,17 @@ def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any
                          "distributed)") from exc
     if scheduler is not None:
         try:
-            return stack.enter_context(Client(scheduler, timeout="5s"))
+            client = stack.enter_context(Client(scheduler, timeout="5s"))
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers "
                              f"({' '.join(str(exc).split())[:200]})") from exc
-    count = workers or os.cpu_count() or 1
+        theirs = {str(v) for v in client.run(_versions).values()}
+        if theirs and theirs != {str(_versions())}:
+            raise SweepError(f"--scheduler {scheduler}: the workers run other versions of "
+                             f"racing_lib or its solvers than this machine ({len(theirs)} "
+                             f"kinds); install the same on both")
+        return client
+    count = _cores() if workers is None else workers
     if count < 1:
         raise SweepError(f"workers must be >= 1, got {count}")
     # Not daemonic, so that a planner with parallel candidates can start its own workers.
@@ -406,9 +288,28 @@ def _client(stack: ExitStack, scheduler: str | None, workers: int | None) -> Any
     stack.enter_context(dask.config.set({"distributed.worker.daemon": False,
                                          "distributed.worker.profile.enabled": False}))
     cluster = stack.enter_context(LocalCluster(
-        n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":8787",
+        n_workers=count, threads_per_worker=1, processes=True,
+        dashboard_address=f":{DASHBOARD_PORT if _port_free(DASHBOARD_PORT) else 0}",
         silence_logs=logging.ERROR))
     return stack.enter_context(Client(cluster))
+
+
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _port_free(port: int) -> bool:
+    """Whether ``port`` can be bound on this machine (else another sweep has it)."""
+    with socket.socket() as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
 
 
 def _dashboard(client: Any) -> str | None:
@@ -421,6 +322,7 @@ def _dashboard(client: Any) -> str | None:
 
 def execute(specs: Iterable[ScenarioSpec], store: ResultStore, *, workers: int | None = None,
             scheduler: str | None = None, client: Any = None, progress: bool = True,
+            retry_errors: bool = False,
             on_record: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
     """Run every spec that ``store`` does not hold yet and store each record on arrival.
 
@@ -432,6 +334,7 @@ def execute(specs: Iterable[ScenarioSpec], store: ResultStore, *, workers: int |
         client: an existing ``distributed.Client`` (then ``workers`` and ``scheduler`` are
             not used, and the client is left open).
         progress: a progress bar with the ETA on stderr (default True).
+        retry_errors: run again the scenarios stored with an error (default False).
         on_record: called with each stored record, as it arrives.
 
     Raises:
@@ -448,10 +351,9 @@ def execute(specs: Iterable[ScenarioSpec], store: ResultStore, *, workers: int |
 
     t0 = time.perf_counter()
     unique = {spec.key(): spec for spec in specs}
-    for spec in unique.values():
-        spec.check()
-    done = store.keys()
+    done = store.keys(errors=not retry_errors)
     pending = {key: spec for key, spec in unique.items() if key not in done}
+    check_all(pending.values())  # bad input: one line, before any cluster starts
     result = SweepResult(computed=0, skipped=len(unique) - len(pending), records=[])
     if pending:
         with ExitStack() as stack:
@@ -461,9 +363,11 @@ def execute(specs: Iterable[ScenarioSpec], store: ResultStore, *, workers: int |
             link = _dashboard(client)
             if link and progress:
                 print(f"sweep: Dask dashboard at {link}", file=sys.stderr, flush=True)
+            t_run = time.perf_counter()
             _gather(client, pending, store, result, on_record,
                     stack.enter_context(tqdm(total=len(pending), desc="sweep",
                                              unit="scenario", disable=not progress)))
+            result.run_s = time.perf_counter() - t_run
     result.records = store.records(set(unique))
     result.wall_s = time.perf_counter() - t0
     return result
@@ -472,21 +376,26 @@ def execute(specs: Iterable[ScenarioSpec], store: ResultStore, *, workers: int |
 def _gather(client: Any, pending: dict[str, ScenarioSpec], store: ResultStore,
             result: SweepResult, on_record: Callable[[dict[str, Any]], None] | None,
             bar: Any) -> None:
-    """Submit the pending scenarios and store each one as it finishes."""
+    """Submit the pending scenarios and store each one as it finishes; a scenario whose
+    workers kept dying (Dask's KilledWorker) or that was cancelled is counted as lost
+    and left for the next run."""
     from distributed import as_completed
 
     futures = {client.submit(_run_safely, spec.to_dict(), key=f"scenario-{key}",
                              pure=False): key for key, spec in pending.items()}
     for future in as_completed(futures):
         key = futures[future]
+        bar.update(1)
         try:
             record, error, seconds = future.result()
-        except Exception as exc:  # e.g. KilledWorker: its workers died too often
-            record, error, seconds = None, _one_line(exc), 0.0
+        except (Exception, asyncio.CancelledError) as exc:
+            result.lost += 1
+            log.warning("sweep: scenario %s lost, not stored (%s); run again to compute it",
+                        key, _one_line(exc))
+            continue
         store.add(key, pending[key].to_dict(), record, error)
         result.computed += 1
         result.worker_s.append(seconds)
-        bar.update(1)
         if error is not None:
             log.warning("sweep: scenario %s failed: %s", key, error)
         if on_record is not None:

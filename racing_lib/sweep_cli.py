@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from typing import Any
 
 from racing_lib.cli import HORIZON, MAX_TIME, SEED, CliError, Number, _add_number, _step
@@ -88,6 +89,8 @@ def add_parser(p: argparse.ArgumentParser) -> None:
                 metavar="S")
     _add_number(p, LAPS, "laps of a race, 1 to 100 (default 5)", metavar="K")
     _add_number(p, OPPONENTS, "opponents of a race, 1 to 5 (default 3)", metavar="M")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="run again the scenarios stored with an error")
     for flag, text in (("--codegen", "the NMPC's derivatives in compiled C (cached)"),
                        ("--body-edges", "keep the body, not only the centre, inside the "
                                         "edges"),
@@ -121,13 +124,25 @@ def _specs(args: argparse.Namespace) -> list[Any]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the sweep's missing scenarios and return its totals."""
-    from racing_lib.sweep import execute, totals
+    """Run the sweep's missing scenarios and return its totals. The exit status is 1
+    when a scenario raised (its error is stored) or was lost (it is not)."""
+    from racing_lib.sweep import code_version, execute, totals
     from racing_lib.sweep_store import ResultStore
 
     specs = _specs(args)  # every spec checked before any work
     with ResultStore(args.out) as store, _step("sweep"):
         result = execute(specs, store, workers=args.workers, scheduler=args.scheduler,
-                         progress=True)
-    return {"out": args.out, "computed": result.computed, "skipped": result.skipped,
-            **totals(result.records)}
+                         progress=True, retry_errors=args.retry_errors)
+    out = {"out": args.out, "computed": result.computed, "skipped": result.skipped,
+           "lost": result.lost, **totals(result.records)}
+    other = sum(r.get("code") not in (None, code_version()) for r in result.records)
+    if other:
+        print(f"racing-lib sweep: {other} of the records were computed by other code than "
+              f"this racing_lib's; to compute them afresh, use another --out",
+              file=sys.stderr)
+    if out["errors"] or result.lost:
+        print(f"racing-lib sweep: {out['errors']} scenarios raised (errors stored in "
+              f"{args.out}; --retry-errors runs them again), {result.lost} lost",
+              file=sys.stderr)
+        args.exit_status = 1
+    return out

@@ -28,7 +28,9 @@ Example:
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import sqlite3
 from datetime import datetime, timezone
 from pathlib import Path
@@ -40,6 +42,8 @@ __all__ = ["FORMAT", "ResultStore", "StoreError"]
 
 #: What ``meta.format`` says in a store of this layout.
 FORMAT = "racing_lib.sweep/1"
+#: How long a write waits for a reader's lock before it fails [s].
+BUSY_TIMEOUT_S = 60.0
 _SQLITE_HEADER = b"SQLite format 3\x00"
 _SCHEMA = """
 CREATE TABLE meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -56,32 +60,114 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
+def _plain(value: Any) -> Any:
+    """NumPy scalars and arrays as plain values; anything else that JSON cannot hold is
+    an error (not its text: ``str(np.False_)`` would read back as a true value)."""
+    if hasattr(value, "item") and getattr(value, "ndim", None) == 0:
+        return value.item()
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"a sweep record holds {type(value).__name__}, not a JSON value")
+
+
+def _json(values: dict[str, Any]) -> str:
+    return json.dumps(values, sort_keys=True, default=_plain)
+
+
+def _inspect(db: sqlite3.Connection) -> tuple[tuple[str] | None, str]:
+    """(the ``meta.format`` row or None, the integrity check's answer) of a database."""
+    tables = {row[0] for row in db.execute(
+        "SELECT name FROM sqlite_master WHERE type = 'table'")}
+    if not {"meta", "records"} <= tables:
+        return None, "missing tables"
+    found = db.execute("SELECT value FROM meta WHERE name = 'format'").fetchone()
+    db.execute("SELECT key, spec, record, error, finished FROM records LIMIT 1")
+    return found, db.execute("PRAGMA quick_check").fetchone()[0]
+
+
 class ResultStore:
     """A sweep's results on disk, appended one record at a time.
 
     Args:
         path: the SQLite file; created (with its folder) when it does not exist.
+        writer: open it to add records (default True): the file must be writable, and
+            no other writer may have it open (an advisory lock, ``FILE.lock``). With
+            False it is only read, beside a sweep that is writing it.
 
     Raises:
-        StoreError: the file exists but is not a store of this layout (checked before
-            anything is written).
+        StoreError: the file exists but is not a store of this layout, cannot be
+            written, or another sweep is writing it (all checked before anything is
+            written).
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, *, writer: bool = True):
         self.path = Path(path)
-        if self.path.exists():
+        self.writer = writer
+        self._lock: Any = None
+        if writer:
+            self._lock = self._take_lock()
+        try:
+            if not self.path.exists():
+                if not writer:
+                    raise StoreError(f"{self.path}: no such results file")
+                self._create()
             self._check_existing()
-            self._db = sqlite3.connect(self.path)
-        else:
-            try:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._db = sqlite3.connect(self.path)
-            except (OSError, sqlite3.Error) as exc:
-                raise StoreError(f"{self.path}: cannot create the results file ({exc})") from exc
-            with self._db:
-                self._db.executescript(_SCHEMA)
-                self._db.executemany("INSERT INTO meta VALUES (?, ?)",
-                                     [("format", FORMAT), ("created", _now())])
+            self._db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S)
+            if writer:
+                self._check_writable()
+        except BaseException:
+            self._release()
+            raise
+
+    def _take_lock(self) -> Any:
+        """The advisory lock of the file's one writer, or StoreError if another has it."""
+        lock_path = self.path.with_name(self.path.name + ".lock")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            handle = lock_path.open("a")
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot create the results file's lock "
+                             f"({exc})") from exc
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            handle.close()
+            raise StoreError(f"{self.path}: another sweep is writing to this file; wait "
+                             f"for it or use another --out") from exc
+        return handle
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the file releases the lock
+            self._lock = None
+
+    def _create(self) -> None:
+        """Write a new, empty store: built whole in a scratch file beside it, then
+        linked into place, so that a stop leaves either no file or a complete one."""
+        scratch = self.path.with_name(f".{self.path.name}.{os.getpid()}.part")
+        try:
+            db = sqlite3.connect(scratch)
+            with db:
+                db.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
+                db.executemany("INSERT INTO meta VALUES (?, ?)",
+                               [("format", FORMAT), ("created", _now())])
+            db.close()
+            os.link(scratch, self.path)  # fails if someone created it meanwhile
+        except FileExistsError:
+            pass  # theirs is checked like any existing file
+        except (OSError, sqlite3.Error) as exc:
+            raise StoreError(f"{self.path}: cannot create the results file ({exc})") from exc
+        finally:
+            scratch.unlink(missing_ok=True)
+
+    def _check_writable(self) -> None:
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            self._db.execute("ROLLBACK")
+        except sqlite3.Error as exc:
+            self._db.close()
+            raise StoreError(f"{self.path}: the results file cannot be written "
+                             f"({exc})") from exc
 
     def _check_existing(self) -> None:
         """Refuse, without writing, a file that is not one of our stores."""
@@ -97,18 +183,13 @@ class ResultStore:
             raise StoreError(f"{where}: not a sweep's results file (not an SQLite database); "
                              f"refusing to overwrite it")
         try:
-            # Read-only: a damaged or foreign database is never touched.
-            db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True)
+            # Statements that only read (query_only): a foreign database is never
+            # written. SQLite itself still rolls back the journal of a writer that was
+            # killed in a commit, as any reader of the file would.
+            db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S)
             try:
-                tables = {row[0] for row in db.execute(
-                    "SELECT name FROM sqlite_master WHERE type = 'table'")}
-                found = (db.execute("SELECT value FROM meta WHERE name = 'format'").fetchone()
-                         if "meta" in tables else None)
-                if found is not None and "records" in tables:
-                    db.execute("SELECT key, spec, record, error, finished FROM records LIMIT 1")
-                    ok = db.execute("PRAGMA quick_check").fetchone()[0]
-                else:
-                    ok = "missing tables"
+                db.execute("PRAGMA query_only = ON")
+                found, ok = _inspect(db)
             finally:
                 db.close()
         except sqlite3.Error as exc:
@@ -124,20 +205,25 @@ class ResultStore:
             raise StoreError(f"{where}: damaged results file (integrity check: {ok}); "
                              f"refusing to overwrite it")
 
-    def keys(self) -> set[str]:
-        """The keys of every stored scenario (finished or failed with an error)."""
-        return {row[0] for row in self._db.execute("SELECT key FROM records")}
+    def keys(self, *, errors: bool = True) -> set[str]:
+        """The keys of the stored scenarios: all of them, or (``errors=False``) only
+        those that finished without an error."""
+        query = "SELECT key FROM records" + ("" if errors else " WHERE error IS NULL")
+        return {row[0] for row in self._db.execute(query)}
 
     def add(self, key: str, spec: dict[str, Any], record: dict[str, Any] | None,
             error: str | None = None) -> None:
-        """Store one scenario's record (or its error) and commit at once; a key that is
-        already stored is kept as it is (a sweep never computes a finished key twice)."""
+        """Store one scenario's record (or its error) and commit at once. A key that
+        finished is kept as it is (a sweep never computes a finished key twice); a key
+        stored with an error is replaced."""
+        if not self.writer:
+            raise StoreError(f"{self.path}: opened for reading only")
         with self._db:
             self._db.execute(
-                "INSERT OR IGNORE INTO records VALUES (?, ?, ?, ?, ?)",
-                (key, json.dumps(spec, sort_keys=True),
-                 None if record is None else json.dumps(record, sort_keys=True, default=str),
-                 error, _now()))
+                "INSERT INTO records VALUES (?, ?, ?, ?, ?) ON CONFLICT(key) DO UPDATE SET "
+                "spec = excluded.spec, record = excluded.record, error = excluded.error, "
+                "finished = excluded.finished WHERE records.error IS NOT NULL",
+                (key, _json(spec), None if record is None else _json(record), error, _now()))
 
     def records(self, keys: set[str] | None = None) -> list[dict[str, Any]]:
         """The stored records (only those of ``keys``, if given), in the order they were
@@ -152,8 +238,9 @@ class ResultStore:
         return out
 
     def close(self) -> None:
-        """Close the file."""
+        """Close the file (and let another writer have it)."""
         self._db.close()
+        self._release()
 
     def __enter__(self) -> ResultStore:
         return self

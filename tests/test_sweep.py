@@ -52,6 +52,9 @@ def test_keys_are_stable_and_follow_what_decides_the_outcome(tmp_path):
     # Fields at their defaults stay out of the key: a field added later keeps old keys.
     assert ScenarioSpec(drafting=True).key() == ScenarioSpec().key()
     assert ScenarioSpec(drafting=False).key() != ScenarioSpec().key()
+    assert ScenarioSpec(max_time=30).key() == ScenarioSpec(max_time=30.0).key()
+    # What is hashed, pinned: a change here changes every stored key (bump SPEC_VERSION).
+    assert a.key_payload() == {"spec": {"seed": 3, "index": 2, "track": "road"}, "format": 1}
 
 
 @pytest.mark.parametrize(("spec", "message"), [
@@ -66,6 +69,19 @@ def test_a_spec_that_cannot_run_gets_a_one_line_error(spec, message):
     with pytest.raises(SweepError, match=message.replace("(", r"\(").replace(")", r"\)")) as e:
         spec.check()
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda folder: ScenarioSpec(nmpc={"horizon": 1}), "horizon >= 2"),
+    (lambda folder: ScenarioSpec(track=str(folder / "bad.csv")), "bad.csv"),
+])
+def test_bad_settings_are_found_before_any_cluster_starts(tmp_path, make, message):
+    (tmp_path / "bad.csv").write_text("x_m,y_m,w_tr_right_m,w_tr_left_m\n0,0,5,five\n")
+    with ResultStore(tmp_path / "s.sqlite") as store, pytest.raises(SweepError,
+                                                                    match=message) as e:
+        sweep.execute([make(tmp_path)], store, scheduler="tcp://127.0.0.1:1",
+                      progress=False)
+    assert "\n" not in str(e.value) and "scheduler" not in str(e.value)
 
 
 def test_the_cli_kinds_are_the_library_kinds_and_seeds_read_as_written():
@@ -97,17 +113,37 @@ def test_totals_count_scenarios_with_events_and_leave_errors_out():
     assert t["collision_rate_upper95"] == round(upper_bound(1, 3), 4)
 
 
-def test_the_store_appends_keeps_the_first_record_of_a_key_and_reopens(tmp_path):
+def test_the_store_keeps_a_finished_key_replaces_an_error_and_reopens(tmp_path):
+    import numpy as np
+
+    path = tmp_path / "s.sqlite"
+    with ResultStore(path) as store:
+        store.add("a", {"seed": 0}, {"passed": np.True_, "closest_m": np.float64(1.5)})
+        store.add("a", {"seed": 0}, {"passed": False})  # a finished key is never replaced
+        store.add("b", {"seed": 1}, None, "RuntimeError: boom")
+        assert store.keys() == {"a", "b"} and store.keys(errors=False) == {"a"}
+        store.add("b", {"seed": 1}, {"passed": False})  # an error is replaced by a record
+    with ResultStore(path, writer=False) as store:
+        first, second = store.records()
+        assert first["passed"] is True and first["closest_m"] == 1.5 and not first["error"]
+        assert second["seed"] == 1 and second["error"] is None and second["passed"] is False
+        with pytest.raises(StoreError, match="opened for reading only"):
+            store.add("c", {}, {})
+
+
+def test_a_second_writer_is_refused_and_a_reader_is_not(tmp_path):
     path = tmp_path / "s.sqlite"
     with ResultStore(path) as store:
         store.add("a", {"seed": 0}, {"passed": True})
-        store.add("a", {"seed": 0}, {"passed": False})  # a finished key is never replaced
-        store.add("b", {"seed": 1}, None, "RuntimeError: boom")
-    with ResultStore(path) as store:
-        assert store.keys() == {"a", "b"}
-        first, failed = store.records()
-        assert first["passed"] is True and first["error"] is None
-        assert failed["seed"] == 1 and failed["error"] == "RuntimeError: boom"
+        with pytest.raises(StoreError, match="another sweep is writing to this file"):
+            ResultStore(path)
+        with ResultStore(path, writer=False) as reader:
+            assert reader.keys() == {"a"}
+    with ResultStore(path) as again:  # the first writer closed it: free again
+        assert again.keys() == {"a"}
+    assert not list(tmp_path.glob(".*.part"))  # no scratch file left behind
+    with pytest.raises(StoreError, match="no such results file"):
+        ResultStore(tmp_path / "missing.sqlite", writer=False)
 
 
 def _foreign_database(path: Path) -> None:
@@ -188,7 +224,7 @@ def client(cache):
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+                      dashboard_address=":0") as cluster, Client(cluster) as c:
         yield c
 
 
@@ -231,18 +267,50 @@ def test_a_killed_worker_loses_no_record(tmp_path, client):
     client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed worker
 
 
+def _fail_index_one() -> None:
+    """On a worker: make scenario index 1 raise (run() looked up at call time)."""
+    import racing_lib.sweep as module
+
+    original = module.__dict__.setdefault("_original_run", module.run)
+
+    def failing(spec):
+        if spec.index == 1:
+            raise RuntimeError("boom\non two lines")
+        return original(spec)
+
+    module.run = failing
+
+
+def _restore_run() -> None:
+    import racing_lib.sweep as module
+
+    module.run = module.__dict__.pop("_original_run", module.run)
+
+
 @pytest.mark.slow
 def test_a_scenario_that_raises_is_stored_with_its_error_and_the_sweep_goes_on(tmp_path,
                                                                               client):
-    good = ScenarioSpec(track=CLUB, seed=2, **SHORT)
-    bad = ScenarioSpec(track=CLUB, seed=2, index=1, **(SHORT | {"nmpc": {"horizon": 1}}))
-    with ResultStore(tmp_path / "s.sqlite") as store:
-        done = sweep.execute([good, bad], store, client=client, progress=False)
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    client.run(_fail_index_one)
+    try:
+        specs = sweep.scenarios("passing", tracks=[CLUB], seeds=[2], count=2, **SHORT)
+        with ResultStore(tmp_path / "s.sqlite") as store:
+            done = sweep.execute(specs, store, client=client, progress=False)
+            assert store.keys(errors=False) == {specs[0].key()}
+    finally:
+        client.run(_restore_run)
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     by_index = {r["index"]: r for r in done.records}
     assert by_index[0]["error"] is None
-    assert by_index[1]["error"] and "\n" not in by_index[1]["error"]
+    assert by_index[1]["error"] == "RuntimeError: boom on two lines"
     assert json.dumps(totals(done.records))  # plain JSON values
-    assert totals(done.records)["errors"] == 1
+    assert totals(done.records)["errors"] == 1 and done.computed == 2
+    with ResultStore(tmp_path / "s.sqlite") as store:  # retried, with the real run()
+        again = sweep.execute(specs, store, client=client, progress=False,
+                              retry_errors=True)
+    assert again.computed == 1 and totals(again.records)["errors"] == 0
 
 
 @pytest.mark.slow
