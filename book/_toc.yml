@@ -22,7 +22,6 @@ parts:
   - caption: Reproduction
     chapters:
       - file: notebooks/10_reproducibility
-      - file: notebooks/11_scenario_sweeps
   - caption: Notes
     chapters:
       - file: errata
