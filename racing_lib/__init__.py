@@ -13,9 +13,16 @@ Modules, one idea each, following the paper's sections:
 - :mod:`racing_lib.nmpc`       the local NMPC (Eq. 10), built once, solved warm-started
 - :mod:`racing_lib.tracking`   pure pursuit and a speed controller (the opponents' driver)
 - :mod:`racing_lib.overtaking` Algorithm 1: vicinity check, left/right candidates, memory
+- :mod:`racing_lib.forecast`   the opponents forecast with their own drivers (ours)
+- :mod:`racing_lib.sides`      the racecraft rows: side, follow, terminal set (ours, opt-in)
+- :mod:`racing_lib.racecraft`  Algorithm 1 with the racecraft rows (ours, opt-in)
 - :mod:`racing_lib.safety`     a check of each plan against the opponents (ours, opt-in)
+- :mod:`racing_lib.rti`        the real-time iteration: one QP per control step
 - :mod:`racing_lib.simulation` closed-loop laps and the multi-car race
+- :mod:`racing_lib.sweep`      seeded scenario sweeps on Dask, stored as they finish
+- :mod:`racing_lib.cache`      the on-disk cache of racelines
 - :mod:`racing_lib.plotting`   one look for every figure
+- :mod:`racing_lib.bench`      solve-time figures of the solver configurations
 - :mod:`racing_lib.cli`        the ``racing-lib`` command
 """
 
