@@ -7,11 +7,13 @@ against a process pool that builds everything afresh for each scenario (what
 
 It prints, measured on this machine (run it idle: the modes run one after the other):
 
-- each mode's wall time and scenarios per hour, and the ratios: 2 workers against 1
-  (close to 2 when the scenarios spread evenly), the sweep against the pool;
-- the engine's overhead per scenario with one worker: the sweep's wall time, less the
-  cluster's start-up and the workers' own seconds, per scenario (scheduling, serialising,
-  the store), as a fraction of a scenario's mean time;
+- each mode's wall time and scenarios per hour, and the ratios: 2 workers against 1,
+  with the bound that the scenarios' lengths allow (half the work, or the longest
+  scenario, whichever is more), and the sweep against the pool;
+- the engine's overhead per scenario with one worker: the time from the first
+  submission to the last record stored, less the workers' own seconds, per scenario
+  (scheduling, serialising, the store), as a fraction of a scenario's mean time; the
+  cluster's start-up is printed apart (once per sweep);
 - that the three modes gave the same outcomes (passes, collisions, track-limit steps).
 """
 
@@ -55,7 +57,7 @@ def on_dask(specs: list[sweep.ScenarioSpec], workers: int) -> dict[str, Any]:
         done = sweep.execute(specs, store, workers=workers, progress=False)
     by_key = {r["key"]: r for r in done.records}
     return {"wall_s": done.wall_s, "records": [by_key[s.key()] for s in specs],
-            "worker_s": done.worker_s, "startup_s": done.startup_s}
+            "worker_s": done.worker_s, "startup_s": done.startup_s, "run_s": done.run_s}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -86,9 +88,11 @@ def main(argv: list[str] | None = None) -> None:
     if "sweep1" in runs:
         r = runs["sweep1"]
         busy = sum(r["worker_s"])
-        overhead = (r["wall_s"] - r["startup_s"] - busy) / n
+        overhead = (r["run_s"] - busy) / n
         out["engine_overhead_s_per_scenario"] = round(overhead, 3)
         out["engine_overhead_fraction"] = round(overhead / (busy / n), 4)
+        # The best 2 workers can do with these scenarios: half the work, or the longest.
+        out["ratio_2_to_1_bound"] = round(busy / max(busy / 2, max(r["worker_s"])), 2)
     outcomes = {mode: [[rec[k] for k in OUTCOME] for rec in r["records"]]
                 for mode, r in runs.items()}
     out["same_outcomes"] = len({json.dumps(o) for o in outcomes.values()}) == 1

@@ -5,10 +5,12 @@ keeps each one on disk. An entry must give back exactly what a fresh computation
 and never something else:
 
 - **The key** is a hash of the track rounded to :data:`KEY_RESOLUTION_M`, the car, the
-  method, the options and the versions of racing_lib, CasADi, NumPy and SciPy. Rounding
-  makes the key independent of last-bit differences in how the track was built (another
-  CPU's BLAS kernel moved the built-in road course by 6e-13 m); the versions make an
-  upgrade compute afresh.
+  method, the options, the versions of racing_lib, CasADi, NumPy and SciPy, and the
+  sources of the model's modules (:data:`MODEL_SOURCES`). Rounding makes the key
+  independent of last-bit differences in how the track was built (another CPU's BLAS
+  kernel moved the built-in road course by 6e-13 m); the versions make an upgrade
+  compute afresh, and the sources a change of the model's code, even one that moves
+  only the last bits of the line (a closed loop amplifies them).
 - **An entry** is one ``.npz`` file of full-precision arrays, a JSON header and a SHA-256
   checksum of both, so a cached line equals the fresh one to the last bit.
 - **Writes are atomic**: a ``.part`` file in the same folder, then a rename, so a reader
@@ -30,6 +32,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import logging
@@ -52,8 +55,8 @@ FORMAT = 3
 #: (1e-12 m), far below any change of a track that matters (1 mm).
 KEY_RESOLUTION_M = 1e-6
 
-__all__ = ["FORMAT", "KEY_RESOLUTION_M", "CacheError", "cache_dir", "check_writable", "key",
-           "load", "locked", "store", "versions"]
+__all__ = ["FORMAT", "KEY_RESOLUTION_M", "MODEL_SOURCES", "CacheError", "cache_dir",
+           "check_writable", "key", "load", "locked", "model_code", "store", "versions"]
 
 
 class CacheError(InputError):
@@ -86,15 +89,31 @@ def check_writable(folder: Path | None = None) -> Path:
     return folder
 
 
+#: The modules whose code computes a raceline: their sources are part of every key, so
+#: that a change of the model (even one that only moves the last bits) computes afresh.
+MODEL_SOURCES = ("_ops.py", "params.py", "tire.py", "vehicle.py", "track.py", "raceline.py")
+
+
+@functools.cache
+def model_code() -> str:
+    """The SHA-256 (16 hex digits) of the sources of :data:`MODEL_SOURCES`."""
+    digest = hashlib.sha256()
+    folder = Path(__file__).parent
+    for name in MODEL_SOURCES:
+        digest.update(name.encode() + b"\0" + (folder / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def versions() -> dict[str, str]:
-    """The versions of the packages a raceline depends on (part of every key)."""
+    """The versions of the packages a raceline depends on, and the hash of the model's
+    code (:func:`model_code`): part of every key."""
     import casadi
     import scipy
 
     from racing_lib import __version__
 
     return {"racing_lib": __version__, "casadi": casadi.__version__,
-            "numpy": np.__version__, "scipy": scipy.__version__}
+            "numpy": np.__version__, "scipy": scipy.__version__, "model_code": model_code()}
 
 
 def key(arrays: Mapping[str, np.ndarray], settings: Mapping[str, Any]) -> str:

@@ -79,6 +79,27 @@ def test_the_key_changes_with_a_package_version(monkeypatch):
     assert cache.key(arrays, settings) != before
 
 
+def test_the_key_changes_with_the_model_code(tmp_path, monkeypatch):
+    """An edit of a model module (here a copy of the sources with one comment added to
+    tire.py) gives another key: a cached line is never one of older code."""
+    arrays, settings = {"x": np.arange(4.0)}, {"method": "mincurv"}
+    before = cache.key(arrays, settings)
+    folder = Path(cache.__file__).parent
+    for name in cache.MODEL_SOURCES:
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    with (tmp_path / "tire.py").open("a") as f:
+        f.write("# an edit\n")
+    monkeypatch.setattr(cache, "__file__", str(tmp_path / "cache.py"))
+    cache.model_code.cache_clear()
+    try:
+        assert cache.versions()["model_code"] == cache.model_code()
+        assert cache.key(arrays, settings) != before
+    finally:
+        monkeypatch.undo()
+        cache.model_code.cache_clear()
+    assert cache.key(arrays, settings) == before
+
+
 def _cut(path: Path, where: str) -> None:
     data = path.read_bytes()
     if where == "half":
