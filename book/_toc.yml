@@ -22,6 +22,7 @@ parts:
   - caption: Reproduction
     chapters:
       - file: notebooks/10_reproducibility
+      - file: notebooks/11_scenario_sweeps
   - caption: Notes
     chapters:
       - file: errata

@@ -120,7 +120,9 @@ REAL_TIME = {  # chapter 9: five closed loops of 40 s (measured: no move)
     "rti_qp_steps": Tolerance(abs=10, why="measured 0; steps that take a second QP"),
 }
 
-SCENARIO_SWEEPS = {  # chapter 11: two passing scenarios of the stored sweep raced again
+# Chapter 11 races two scenarios of its stored sweep again and compares their records
+# with the stored ones (its key numbers are read from the stored sweep: exact).
+SWEEP_RECHECK = {
     "time_to_pass_s": Tolerance(abs=0.8, why="as chapter 6's median time to pass "
                                 "(measured 0.4 s: precision, portable)"),
     "closest_m": Tolerance(abs=0.3, why="as chapter 6's closest centre distance"),
@@ -135,5 +137,4 @@ BY_CHAPTER = {
     "07_drafting_in_traffic": DRAFTING_IN_TRAFFIC,
     "08_the_race": THE_RACE,
     "09_real_time": REAL_TIME,
-    "11_scenario_sweeps": SCENARIO_SWEEPS,
 }
