@@ -79,6 +79,7 @@ BASE = {
     "lap": ("--track", "ims"),
     "race": ("--track", "ims", "--laps", "1", "--opponents", "1"),
     "bench": (),
+    "sweep": ("--out", "never-written.sqlite"),  # numbers are read before the file opens
 }
 TRACK_LIMITS = [("--max-track-km", v) for v in ("0", "-5", "inf", "nan", "1001", "１０")] + [
     ("--max-track-points", v) for v in ("3", "1e5", "10000001", "１０")]
@@ -95,6 +96,11 @@ BAD_NUMBERS = {
     + [("--slide-weight", v) for v in ("nan", "inf", "-1")] + TRACK_LIMITS,
     "bench": [("--max-time", v) for v in ("-1", "0", "0.01", "0.99", "3601", "inf", "nan",
                                           "1e999", "１")] + TRACK_LIMITS,
+    "sweep": [("--count", v) for v in ("0", "-1", "10001", "1.5", "１")]
+    + [("--workers", v) for v in ("0", "1.5", "１")]
+    + [("--horizon", v) for v in ("1", "101")]
+    + [("--max-time", v) for v in ("0", "0.5", "3601", "nan")]
+    + [("--laps", v) for v in ("0", "101")] + [("--opponents", v) for v in ("0", "6")],
 }
 CASES = [(c, flag, value) for c, cases in BAD_NUMBERS.items() for flag, value in cases]
 
