@@ -67,7 +67,15 @@ from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
 from racing_lib.tracking import LineFollower
-from racing_lib.vehicle import N_CONTROLS, N_STATES, braking_deceleration, forces, model, rk4
+from racing_lib.vehicle import (
+    N_CONTROLS,
+    N_STATES,
+    braking_deceleration,
+    braking_share,
+    forces,
+    model,
+    rk4,
+)
 
 log = logging.getLogger(__name__)
 
@@ -293,6 +301,8 @@ class SideTarget:
 _N_REF = 15  # rows of the local raceline model per stage
 CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner._arguments)
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
+TERMINAL_STAGES = 5  # the last stages of a plan whose grip the terminal braking counts on
+MIN_BRAKE_SHARE = 0.15  # the least share of the braking the terminal set counts on
 
 
 def _fit(v: np.ndarray, n: int) -> np.ndarray:
@@ -673,15 +683,16 @@ class Planner:
             scalars = ca.SX.sym("side", sides.N_TARGET_SCALARS)
             ds0 = ca.SX.sym("side_ds0", N + 1)  # warm-start s_k less the target's s_k
             n_o = ca.SX.sym("side_n", N + 1)  # the target's lateral position
+            v_o = ca.SX.sym("side_v", N + 1)  # the target's speed
             sigma = ca.SX.sym("side_slack", N + 1)
             for k in range(1, N + 1):
                 side_rows.append(sides.row(ds0[k] + s_proj[k], laterals[k] - n_o[k],
-                                           speeds[k], scalars, rc) + sigma[k - 1])
+                                           speeds[k] - v_o[k], scalars, rc) + sigma[k - 1])
             side_rows.append(sides.terminal_row(ds0[N] + s_proj[N], laterals[N] - n_o[N],
                                                 speeds[N], scalars, rc) + sigma[N])
             J += rc.penalty * ca.sum1(sigma)
             z = ca.vertcat(z, sigma)
-            p = ca.vertcat(p, scalars, ds0, n_o)
+            p = ca.vertcat(p, scalars, ds0, n_o, v_o)
         g = ca.vertcat(X[:, 0] - x0, *path_rows, *shooting_rows, *edge_rows, *side_rows)
         assert g.numel() == self.lbg.size + len(side_rows)
         deadline = {} if opt.deadline is None else {"max_wall_time": float(opt.deadline)}
@@ -774,13 +785,14 @@ class Planner:
         return self.racecraft is not None and n_opponents >= 1
 
     def _side_parameters(self, side: SideTarget | None, opponents: list[Opponent],
-                         s_guess: np.ndarray, state: np.ndarray) -> np.ndarray:
+                         s_guess: np.ndarray, states: np.ndarray) -> np.ndarray:
         """The racecraft rows' parameters: the mode's scalars, then per stage the warm
-        start's arc length less the target's and the target's lateral position (all
-        zero without ``side``: the rows are then 0 + slack >= 0, inert)."""
+        start's arc length less the target's, the target's lateral position and its speed
+        (all zero without ``side``: the rows are then 0 + slack >= 0, inert); ``states``
+        are the warm start's (N + 1, 6)."""
         N, dt, line = self.options.horizon, self.options.dt, self.line
         if side is None:
-            return np.zeros(sides.N_TARGET_SCALARS + 2 * (N + 1))
+            return np.zeros(sides.N_TARGET_SCALARS + 3 * (N + 1))
         if not 0 <= side.index < len(opponents):
             raise ValueError(f"Planner.solve: side.index {side.index} is not one of the "
                              f"{len(opponents)} opponents")
@@ -792,16 +804,28 @@ class Planner:
         s_o = np.asarray(line.project(f[:, 0], f[:, 1], iterations=3, s_guess=start + along),
                          dtype=float)
         n_o = np.asarray(line.lateral_error(f[:, 0], f[:, 1], s_o), dtype=float)
-        speed = float(np.hypot(state[3], state[4]))
-        decel = self.racecraft.brake_fraction * self.braking(speed)
         scalars = sides.mode_scalars(side.mode, (self.car.length, self.car.width),
-                                     (o.length, o.width), float(f[N, 3]), decel,
+                                     (o.length, o.width), float(f[N, 3]),
+                                     self.terminal_braking(states[-TERMINAL_STAGES:]),
                                      self.racecraft)
-        return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o]
+        return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o, f[:, 3]]
 
     def braking(self, speed: float) -> float:
         """The car's straight-line braking deceleration at ``speed`` [m/s] [m/s^2]."""
         return float(np.interp(speed, self._brake_speeds, self._brake_decel))
+
+    def terminal_braking(self, states: np.ndarray, fraction: float | None = None) -> float:
+        """a_b of the terminal safe set from the last states of a plan (rows of
+        [X, Y, phi, v_x, v_y, r]) [m/s^2]: ``fraction`` (default the racecraft rows'
+        ``brake_fraction``, or 1) of the straight-line braking at the last speed, times the
+        least share the friction ellipse leaves along them (at least
+        ``MIN_BRAKE_SHARE``: the brakes are never counted as gone)."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        speeds = np.hypot(states[:, 3], states[:, 4])
+        share = float(np.min(braking_share(speeds, states[:, 3] * states[:, 5], self.car)))
+        if fraction is None:
+            fraction = 1.0 if self.racecraft is None else self.racecraft.brake_fraction
+        return fraction * self.braking(float(speeds[-1])) * max(share, MIN_BRAKE_SHARE)
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
               opponents: list[Opponent] | None = None, alpha_cd: Any = None,
@@ -839,7 +863,8 @@ class Planner:
         s_guess = self._s_guess(z0, s0)
         p = self._parameters(state, u_prev, s_guess, alpha_cd, opponents)
         if rows:
-            p = np.r_[p, self._side_parameters(side, opponents, s_guess, state)]
+            p = np.r_[p, self._side_parameters(side, opponents, s_guess,
+                                               self.states_of(z0))]
         kwargs: dict[str, Any] = {}
         warm = self._lam_prev is not None and guess is None and opt.tuned
         if warm:

@@ -57,7 +57,7 @@ from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
 from racing_lib.sides import MODES, RacecraftOptions
 from racing_lib.track import Track
-from racing_lib.tracking import LineFollower
+from racing_lib.tracking import LineFollower, TrackingGains
 from racing_lib.vehicle import N_CONTROLS, N_STATES, model
 
 
@@ -69,7 +69,8 @@ def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
     raceline driver of :mod:`racing_lib.tracking` at the car's lateral offset, at the
     planner's speed ceiling, keeping its gap to the target's forecast (a car alongside
     it has a negative gap, so it drops back at its offset). With ``track`` the offset is
-    kept ``keep`` metres [m] plus the car's half width inside the edges."""
+    kept ``keep`` metres [m] plus the car's half width inside the edges. It brakes only
+    with the grip the turn leaves (``TrackingGains.grip_limited``)."""
     N, dt = options.horizon, options.dt
     forecast = target.forecast(N, dt)
     offset = float(line.lateral_error(state[0], state[1], s0))
@@ -79,7 +80,8 @@ def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
                                  keep=0.5 * car.width + keep)
         offset = float(np.clip(offset, -max(float(right), 0.0), max(float(left), 0.0)))
     driver = LineFollower(line, car, offset=offset,
-                          speed_fraction=min(options.speed_margin, 1.2))
+                          speed_fraction=min(options.speed_margin, 1.2),
+                          gains=TrackingGains(grip_limited=True))
     step = model(car).step_function(dt, options.substeps)
     X = np.empty((N + 1, N_STATES))
     U = np.empty((N, N_CONTROLS))
@@ -235,6 +237,8 @@ class RacecraftPlanner(OvertakingPlanner):
                 planned = self.main.states_of(self.main.initial_guess(state, s0, u_prev))
             near = closest_in_vicinity(planned[:self.options.horizon, :2], in_view,
                                        self.options.dt, self.overtaking.vicinity)
+            if near is None:
+                near = self._engaged(state, s0, in_view)
         if near is None:
             self.memory.clear()
             self._last_target = None
@@ -270,6 +274,27 @@ class RacecraftPlanner(OvertakingPlanner):
         return self._decide_afresh(state, s0, u_prev, in_view, seen, near, target_id,
                                    alpha_cd, stored, closed)
 
+    def _engaged(self, state: np.ndarray, s0: float, in_view: list[Opponent]) -> int | None:
+        """The nearest opponent ahead that the car reaches within ``engage_time`` even if it
+        braked to that opponent's speed (straight-line braking, ``brake_fraction`` of it):
+        its rows start now, while the car can still brake in behind it, not when its plan
+        comes within T_d of it (a car closing fast would be in the bend by then)."""
+        rc = self.racecraft
+        speed = float(np.hypot(state[3], state[4]))
+        decel = rc.brake_fraction * self.main.braking(speed)
+        best, best_gap = None, np.inf
+        for i, o in enumerate(in_view):
+            if o.s is None:
+                continue
+            gap = -float(sides.wrapped(s0 - o.s, self.line.length))
+            closing = speed - o.speed
+            if gap <= 0 or closing <= 0:
+                continue
+            free = gap - rc.overlap_length(self.car.length, o.length) - closing**2 / (2 * decel)
+            if free < rc.engage_time * closing and gap < best_gap:
+                best, best_gap = i, gap
+        return best
+
     def _can_follow(self, state: np.ndarray, s0: float, target: Opponent) -> bool:
         """Whether the car can still drop in behind ``target``: the follow row after a
         brake to its speed (the terminal row of :mod:`racing_lib.sides`) holds now. A car
@@ -278,7 +303,7 @@ class RacecraftPlanner(OvertakingPlanner):
             return True
         rc = self.racecraft
         speed = float(np.hypot(state[3], state[4]))
-        decel = rc.brake_fraction * self.main.braking(speed)
+        decel = self.main.terminal_braking(state, rc.brake_fraction)
         scalars = sides.mode_scalars("follow", (self.car.length, self.car.width),
                                      (target.length, target.width), target.speed, decel, rc)
         delta_s = float(sides.wrapped(s0 - target.s, self.line.length))

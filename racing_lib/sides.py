@@ -10,20 +10,26 @@ left), with the ego car at (s_e, n_e) and the target's forecast at (s_o, n_o) pe
     Delta s = s_e - s_o,   Delta n = n_e - n_o,
     beta(Delta s) = c max(|Delta s| - L_o, 0)^2                   (the gate)
 
-    left:    Delta n + beta(Delta s) >= w_side
-    right:  -Delta n + beta(Delta s) >= w_side
-    follow: -Delta s - tau_f v_e    >= L_o
+    left:    Delta n + beta(Delta s)           >= w_side
+    right:  -Delta n + beta(Delta s)           >= w_side
+    follow: -Delta s - tau_f max(v_e - v_o, 0) >= L_o
 
 with L_o = (l_e + l_o) / 2 + ``length_margin`` the overlap length along the track and
 w_side = (w_e + w_o) / 2 + ``side_clearance`` the side-by-side distance. The gate opens
 the side rows only while the cars overlap along the track: 3 m further apart the lateral
-freedom is c 9 m. max(., 0) and |.| are rounded, so every row is smooth.
+freedom is c 9 m. max(., 0) and |.| are rounded, so every row is smooth. The follow gap
+grows with the closing speed, a reaction time tau_f of it (as the safe distance of
+Shalev-Shwartz et al., "On a Formal Model of Safe and Scalable Self-driving Cars", 2017):
+a car as fast as its target may follow it at L_o, one closing on it needs more.
 
 The terminal safe set asks the same of the plan's last state after a brake to the
 target's speed: with closing speed c_N = max(v_e,N - v_o,N, 0) and the car's braking
 deceleration a_b, the ego car closes d_b = c_N^2 / (2 a_b) more, and the row of its mode
 must hold at Delta s_N + d_b too (a car beside the target is safe where it is; a car
-behind it in its lane must be able to stay behind).
+behind it in its lane must be able to stay behind). a_b is ``brake_fraction`` of the
+braking that the friction ellipse leaves at the plan's end: in a bend taken near the
+tyres' lateral limit little is left (:func:`racing_lib.vehicle.braking_share`), so a car
+may close in on its target there only as fast as it can still drop back.
 
 Every row has a slack sigma_k >= 0 with the exact (L1) penalty ``penalty`` sigma_k in the
 cost: above the rows' largest multiplier, a plan that meets the rows costs less than any
@@ -63,9 +69,10 @@ class RacecraftOptions:
             (default 1.0).
         gate_rate: c of the gate beta [1/m] (default 2: 3 m clear of the overlap the
             row leaves 18 m of lateral room).
-        follow_time_gap: tau_f, the follow gap's growth with speed [s] (default 0.2).
-        brake_fraction: the share of the car's straight-line braking the terminal set
-            counts on [-] (default 0.6: the rest of the tyres' grip keeps cornering).
+        follow_time_gap: tau_f, the follow gap's growth with the closing speed [s]
+            (default 0.2).
+        brake_fraction: the share of the braking left by the friction ellipse at the
+            plan's end that the terminal set counts on [-] (default 0.8).
         penalty: weight of the L1 slack of every row, per metre (default 1e4).
         feasibility_tol: a candidate whose largest slack exceeds this did not meet its
             rows [m] (default 0.02).
@@ -81,6 +88,9 @@ class RacecraftOptions:
             dropped, before the follow driver steers (default 5).
         keep_committed_sides: no side closes for a car that can no longer brake in behind
             the target (the follow row after braking fails now) (default False).
+        engage_time: the rows of an opponent ahead start when the car would reach it
+            within this time even after braking to its speed, or when a plan comes within
+            T_d of it (Algorithm 1's vicinity) [s] (default 2).
         candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
             times that from a cold start): a candidate that needs more is dropped, where
             the planner's own limit would let a hopeless one run for seconds.
@@ -94,20 +104,21 @@ class RacecraftOptions:
     length_margin: float = 1.0
     gate_rate: float = 2.0
     follow_time_gap: float = 0.2
-    brake_fraction: float = 0.6
+    brake_fraction: float = 0.8
     penalty: float = 1e4
     feasibility_tol: float = 0.02
     reconsider: int = 5
     switch_margin: float = 0.5
     side_lookahead: float = 2.0
     side_room_margin: float = 0.5
+    engage_time: float = 2.0
     candidate_max_iter: int = 30
     guard_steps: int = 5
     keep_committed_sides: bool = False
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",
-                     "side_room_margin"):
+                     "side_room_margin", "engage_time"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
                                  f"got {getattr(self, name)}")
@@ -150,25 +161,25 @@ def gate(delta_s: Any, overlap: Any, rate: float) -> Any:
     return rate * _soft_plus(op.sqrt(delta_s**2 + SMOOTH**2) - overlap) ** 2
 
 
-def row(delta_s: Any, delta_n: Any, speed: Any, scalars: Any, options: RacecraftOptions
+def row(delta_s: Any, delta_n: Any, closing: Any, scalars: Any, options: RacecraftOptions
         ) -> Any:
     """The value of one stage's row (>= 0 when met) for the mode coded in ``scalars``
-    (:func:`mode_scalars`): Delta s, Delta n [m], the ego car's speed [m/s]."""
+    (:func:`mode_scalars`): Delta s, Delta n [m], the closing speed v_e - v_o [m/s]."""
     c_side, sign, c_follow, w_side, overlap = (scalars[i] for i in range(5))
     side = sign * delta_n + gate(delta_s, overlap, options.gate_rate) - w_side
-    follow = -delta_s - options.follow_time_gap * speed - overlap
+    follow = -delta_s - options.follow_time_gap * _soft_plus(closing) - overlap
     return c_side * side + c_follow * follow
 
 
 def terminal_row(delta_s: Any, delta_n: Any, speed: Any, scalars: Any,
                  options: RacecraftOptions) -> Any:
     """The row at the plan's last stage after a brake to the target's speed: the mode's
-    row at Delta s + d_b, d_b = max(v_e - v_o, 0)^2 / (2 a_b), with the target's speed
-    in the follow gap."""
+    row at Delta s + d_b, d_b = max(v_e - v_o, 0)^2 / (2 a_b), closing no more; ``speed``
+    is the ego car's there [m/s]."""
     v_target, decel = scalars[5], scalars[6]
     closing = _soft_plus(speed - v_target)
     braked = delta_s + closing**2 / (2.0 * decel)
-    return row(braked, delta_n, v_target, scalars, options)
+    return row(braked, delta_n, 0.0 * closing, scalars, options)
 
 
 def mode_scalars(mode: str, ego_size: tuple[float, float], size: tuple[float, float],
@@ -191,11 +202,11 @@ def wrapped(delta: Any, length: float) -> Any:
     return np.mod(np.asarray(delta, dtype=float) + 0.5 * length, length) - 0.5 * length
 
 
-def row_values(mode: str, delta_s: np.ndarray, delta_n: np.ndarray, speed: np.ndarray,
+def row_values(mode: str, delta_s: np.ndarray, delta_n: np.ndarray, closing: np.ndarray,
                ego_size: tuple[float, float], size: tuple[float, float],
                options: RacecraftOptions) -> np.ndarray:
     """The stage rows of ``mode`` evaluated on numbers (e.g. a plan after the fact) [m];
-    negative where the plan breaks them."""
+    negative where the plan breaks them. ``closing``: v_e - v_o per stage [m/s]."""
     scalars = mode_scalars(mode, ego_size, size, 0.0, 1.0, options)
     return np.asarray(row(np.asarray(delta_s, float), np.asarray(delta_n, float),
-                          np.asarray(speed, float), scalars, options), dtype=float)
+                          np.asarray(closing, float), scalars, options), dtype=float)

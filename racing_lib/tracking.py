@@ -22,6 +22,7 @@ import numpy as np
 
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
+from racing_lib.vehicle import braking_share
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,10 @@ class TrackingGains:
             in seconds at the driver's speed, plus ``min_gap`` [s].
         min_gap: the shortest bumper-to-bumper gap kept to a car ahead [m].
         gap_gain: speed target per metre of gap error while following [1/s].
+        grip_limited: brake only with the grip the turn leaves (the friction ellipse of
+            :func:`racing_lib.vehicle.braking_share`, at the car's v_x r), at least
+            ``min_brake`` of full braking (default False: brake as the speed error asks).
+        min_brake: see ``grip_limited`` [-] (default 0.1).
     """
 
     lookahead_time: float = 0.5
@@ -47,6 +52,8 @@ class TrackingGains:
     time_gap: float = 0.3
     min_gap: float = 3.0
     gap_gain: float = 0.5
+    grip_limited: bool = False
+    min_brake: float = 0.1
 
     def __post_init__(self) -> None:
         if self.lookahead_time <= 0 or self.min_lookahead <= 0 or self.speed_gain <= 0:
@@ -127,7 +134,11 @@ class LineFollower:
             gap, v_ahead = ahead
             v_target = min(v_target, v_ahead + g.gap_gain * (gap - g.min_gap
                                                              - g.time_gap * speed))
-        return np.array([delta, speed_command(speed, v_target, g)])
+        command = speed_command(speed, v_target, g)
+        if g.grip_limited and command < 0:
+            share = float(braking_share(speed, float(state[3]) * float(state[5]), self.car))
+            command = max(command, -max(share, g.min_brake))
+        return np.array([delta, command])
 
 
 class DefendingFollower(LineFollower):

@@ -45,23 +45,27 @@ def test_the_side_rows_ask_for_room_only_while_the_cars_overlap_along_the_track(
     assert right[0] > 0  # the mirror
 
 
-def test_the_follow_row_keeps_a_gap_that_grows_with_speed():
+def test_the_follow_row_keeps_a_gap_that_grows_with_the_closing_speed():
     overlap = OPTIONS.overlap_length(CAR.length, CAR.length)
-    gap = overlap + OPTIONS.follow_time_gap * 60.0
+    gap = overlap + OPTIONS.follow_time_gap * 10.0  # closing at 10 m/s
     rows = sides.row_values("follow", np.array([-gap - 0.1, -gap + 0.1]), np.zeros(2),
-                            np.full(2, 60.0), SIZE, SIZE, OPTIONS)
+                            np.full(2, 10.0), SIZE, SIZE, OPTIONS)
+    assert rows[0] > 0 > rows[1]
+    # As fast as the target, or slower: the overlap length is enough.
+    rows = sides.row_values("follow", np.array([-overlap - 0.1, -overlap + 0.1]),
+                            np.zeros(2), np.array([0.0, -5.0]), SIZE, SIZE, OPTIONS)
     assert rows[0] > 0 > rows[1]
 
 
 def test_the_terminal_row_counts_the_braking_distance_to_the_targets_speed():
     scalars = sides.mode_scalars("follow", SIZE, SIZE, v_target=40.0, decel=10.0,
                                  options=OPTIONS)
-    # Closing at 10 m/s with 10 m/s^2 of braking: 5 m more, and the gap at 40 m/s.
-    need = OPTIONS.overlap_length(CAR.length, CAR.length) + OPTIONS.follow_time_gap * 40 + 5
+    # Closing at 10 m/s with 10 m/s^2 of braking: 5 m more, then no longer closing.
+    need = OPTIONS.overlap_length(CAR.length, CAR.length) + 5
     assert float(sides.terminal_row(-need - 0.2, 0.0, 50.0, scalars, OPTIONS)) > 0
     assert float(sides.terminal_row(-need + 0.2, 0.0, 50.0, scalars, OPTIONS)) < 0
-    # Not closing: the stage row.
-    assert float(sides.terminal_row(-need + 4.5, 0.0, 40.0, scalars, OPTIONS)) > 0
+    # Not closing: the overlap length.
+    assert float(sides.terminal_row(-need + 4.8, 0.0, 40.0, scalars, OPTIONS)) > 0
 
 
 def test_bad_racecraft_settings_are_refused_with_their_name():
@@ -108,8 +112,8 @@ def test_each_candidate_meets_its_rows_on_its_own_side(oval_mincurv):
         assert plan.success and plan.violation <= OPTIONS.feasibility_tol, mode
         s_e, n_e = _frenet(line, plan.states, plan.s)
         rows = sides.row_values(mode, sides.wrapped(s_e - s_o, line.length), n_e - n_o,
-                                np.hypot(plan.states[:, 3], plan.states[:, 4]), SIZE, SIZE,
-                                OPTIONS)
+                                np.hypot(plan.states[:, 3], plan.states[:, 4]) - pred[:, 3],
+                                SIZE, SIZE, OPTIONS)
         assert rows[1:].min() > -0.05, mode
         ends[mode] = n_e[-1] - n_o[-1]
     assert ends["left"] > 2.0 and ends["right"] < -1.0
@@ -271,3 +275,46 @@ def test_a_car_that_can_no_longer_brake_in_behind_is_committed_to_its_side(oval_
     assert planner._closed(close, target)  # the oval's line hugs an edge within 2 s
     step = planner.step(close, 52.0, np.zeros(2), [target])
     assert step.target == 0 and set(step.candidates) == set(sides.MODES)  # none closed
+
+
+def test_the_friction_ellipse_leaves_less_braking_the_harder_the_car_turns():
+    from racing_lib.vehicle import braking_share, lateral_limit
+
+    limit = lateral_limit(CAR, 48.0)
+    shares = braking_share(48.0, np.array([0.0, 0.5, 0.9, 1.0, 1.2]) * limit, CAR)
+    assert shares[0] == pytest.approx(1.0)
+    assert shares[1] == pytest.approx(np.sqrt(0.75), abs=0.02)  # the table's interpolation
+    assert np.all(np.diff(shares) <= 0) and shares[-2] < 0.05 and shares[-1] == 0.0
+    assert braking_share(48.0, -0.5 * limit, CAR) == pytest.approx(shares[1])
+
+
+def test_a_grip_limited_driver_brakes_only_with_the_grip_the_turn_leaves(oval_mincurv):
+    from racing_lib.tracking import TrackingGains
+    from racing_lib.vehicle import braking_share
+
+    _, line = oval_mincurv
+    x = start_state(line, 100.0, speed=40.0)
+    x[5] = 0.9 * 18.5 / 40.0  # yaw rate of a turn at 90 % of the lateral limit
+    ahead = (1.0, 20.0)  # a slow car 1 m ahead: the plain driver brakes fully
+    plain = LineFollower(line, CAR).control(x, 100.0, 0.0, 0.04, ahead=ahead)
+    limited = LineFollower(line, CAR, gains=TrackingGains(grip_limited=True)).control(
+        x, 100.0, 0.0, 0.04, ahead=ahead)
+    share = float(braking_share(40.0, x[3] * x[5], CAR))
+    assert plain[1] == -1.0 and limited[1] == pytest.approx(-share)
+    assert 0.2 < share < 0.6
+
+
+def test_a_target_closed_on_fast_is_engaged_before_the_plan_comes_near_it(oval_mincurv):
+    track, line = oval_mincurv
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    x0 = start_state(line, 0.0, speed=60.0)
+
+    def target(gap: float, speed: float) -> Opponent:
+        pred = predict_along(line, gap, 0.0, speed, 25, 0.04)
+        return Opponent(*pred[0, :3], speed, prediction=pred, s=gap)
+
+    # 60 m ahead, 30 m/s slower: even braking now, the car is there within 2 s.
+    assert planner._engaged(x0, 0.0, [target(60.0, 30.0)]) == 0
+    # As fast as the car, or 60 m ahead and 2 m/s slower: not yet.
+    assert planner._engaged(x0, 0.0, [target(30.0, 60.0)]) is None
+    assert planner._engaged(x0, 0.0, [target(60.0, 58.0)]) is None
