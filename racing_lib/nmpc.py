@@ -63,19 +63,12 @@ import casadi as ca
 import numpy as np
 
 from racing_lib import costs, sides
+from racing_lib.grip import braking_share
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
 from racing_lib.tracking import LineFollower
-from racing_lib.vehicle import (
-    N_CONTROLS,
-    N_STATES,
-    braking_deceleration,
-    braking_share,
-    forces,
-    model,
-    rk4,
-)
+from racing_lib.vehicle import N_CONTROLS, N_STATES, braking_deceleration, forces, model, rk4
 
 log = logging.getLogger(__name__)
 

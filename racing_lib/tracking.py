@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from racing_lib.grip import braking_share
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
-from racing_lib.vehicle import braking_share
 
 
 @dataclass(frozen=True)

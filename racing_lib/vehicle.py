@@ -499,34 +499,3 @@ def braking_deceleration(speed: Any, car: VehicleParams) -> Any:
     zero = np.zeros_like(speed)
     f = forces(speed, zero, zero, zero, zero - 1.0, car)
     return -(f["F_Rx"] + f["F_Fx"]) / car.m
-
-
-LIMIT_SPEEDS = np.arange(10.0, 101.0, 10.0)
-"""Speeds of the lateral-limit table behind :func:`braking_share` [m/s]."""
-
-
-@lru_cache(maxsize=8)
-def _lateral_limits(car: VehicleParams) -> np.ndarray:
-    return np.array([lateral_limit(car, float(v)) for v in LIMIT_SPEEDS])
-
-
-def braking_share(speed: Any, lateral_acceleration: Any, car: VehicleParams) -> Any:
-    """The share of the straight-line braking (:func:`braking_deceleration`) that the
-    friction ellipse leaves while the car turns [-]: sqrt(1 - (a_y / a_y,max(v))^2), 0
-    at the lateral limit a_y,max of :func:`lateral_limit` (a table over speed, built once
-    per car in about 0.4 s).
-
-    Args:
-        speed: the car's speed [m/s] (float or array).
-        lateral_acceleration: the lateral acceleration the turn takes, v^2 kappa or v r
-            [m/s^2]; its sign does not matter.
-        car: the car.
-
-    Example:
-        >>> from racing_lib.params import av21
-        >>> round(float(braking_share(48.0, 0.0, av21())), 2)
-        1.0
-    """
-    limit = np.interp(np.asarray(speed, dtype=float), LIMIT_SPEEDS, _lateral_limits(car))
-    used = np.minimum(np.abs(np.asarray(lateral_acceleration, dtype=float)) / limit, 1.0)
-    return np.sqrt(1.0 - used**2)

@@ -278,7 +278,8 @@ def test_a_car_that_can_no_longer_brake_in_behind_is_committed_to_its_side(oval_
 
 
 def test_the_friction_ellipse_leaves_less_braking_the_harder_the_car_turns():
-    from racing_lib.vehicle import braking_share, lateral_limit
+    from racing_lib.grip import braking_share
+    from racing_lib.vehicle import lateral_limit
 
     limit = lateral_limit(CAR, 48.0)
     shares = braking_share(48.0, np.array([0.0, 0.5, 0.9, 1.0, 1.2]) * limit, CAR)
@@ -289,8 +290,8 @@ def test_the_friction_ellipse_leaves_less_braking_the_harder_the_car_turns():
 
 
 def test_a_grip_limited_driver_brakes_only_with_the_grip_the_turn_leaves(oval_mincurv):
+    from racing_lib.grip import braking_share
     from racing_lib.tracking import TrackingGains
-    from racing_lib.vehicle import braking_share
 
     _, line = oval_mincurv
     x = start_state(line, 100.0, speed=40.0)
