@@ -290,7 +290,8 @@ class RacecraftPlanner(OvertakingPlanner):
             closing = speed - o.speed
             if gap <= 0 or closing <= 0:
                 continue
-            free = gap - rc.overlap_length(self.car.length, o.length) - closing**2 / (2 * decel)
+            free = (gap - rc.overlap_length(self.car.length, o.length) - rc.follow_gap
+                    - closing**2 / (2 * decel))
             if free < rc.engage_time * closing and gap < best_gap:
                 best, best_gap = i, gap
         return best

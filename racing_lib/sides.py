@@ -12,7 +12,7 @@ left), with the ego car at (s_e, n_e) and the target's forecast at (s_o, n_o) pe
 
     left:    Delta n + beta(Delta s)           >= w_side
     right:  -Delta n + beta(Delta s)           >= w_side
-    follow: -Delta s - tau_f max(v_e - v_o, 0) >= L_o
+    follow: -Delta s - tau_f max(v_e - v_o, 0) >= L_o + g_f
 
 with L_o = (l_e + l_o) / 2 + ``length_margin`` the overlap length along the track and
 w_side = (w_e + w_o) / 2 + ``side_clearance`` the side-by-side distance. The gate opens
@@ -20,7 +20,11 @@ the side rows only while the cars overlap along the track: 3 m further apart the
 freedom is c 9 m. max(., 0) and |.| are rounded, so every row is smooth. The follow gap
 grows with the closing speed, a reaction time tau_f of it (as the safe distance of
 Shalev-Shwartz et al., "On a Formal Model of Safe and Scalable Self-driving Cars", 2017):
-a car as fast as its target may follow it at L_o, one closing on it needs more.
+a car as fast as its target may follow it at L_o + g_f, one closing on it needs more. The
+standing gap g_f (``follow_gap``) keeps a follower out of the overlap, where the gate of
+the side rows is shut: from L_o + g_f behind, a side candidate has c g_f^2 of lateral
+room at once and can move across while it closes (at exactly L_o it would have to be
+beside the target already, one step later).
 
 The terminal safe set asks the same of the plan's last state after a brake to the
 target's speed: with closing speed c_N = max(v_e,N - v_o,N, 0) and the car's braking
@@ -71,6 +75,8 @@ class RacecraftOptions:
             row leaves 18 m of lateral room).
         follow_time_gap: tau_f, the follow gap's growth with the closing speed [s]
             (default 0.2).
+        follow_gap: g_f, the follow row's standing gap beyond the overlap length [m]
+            (default 2).
         brake_fraction: the share of the braking left by the friction ellipse at the
             plan's end that the terminal set counts on [-] (default 0.8).
         penalty: weight of the L1 slack of every row, per metre (default 1e4).
@@ -104,6 +110,7 @@ class RacecraftOptions:
     length_margin: float = 1.0
     gate_rate: float = 2.0
     follow_time_gap: float = 0.2
+    follow_gap: float = 2.0
     brake_fraction: float = 0.8
     penalty: float = 1e4
     feasibility_tol: float = 0.02
@@ -117,7 +124,8 @@ class RacecraftOptions:
     keep_committed_sides: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("side_clearance", "length_margin", "follow_time_gap", "side_lookahead",
+        for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",
+                     "side_lookahead",
                      "side_room_margin", "engage_time"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
@@ -167,7 +175,8 @@ def row(delta_s: Any, delta_n: Any, closing: Any, scalars: Any, options: Racecra
     (:func:`mode_scalars`): Delta s, Delta n [m], the closing speed v_e - v_o [m/s]."""
     c_side, sign, c_follow, w_side, overlap = (scalars[i] for i in range(5))
     side = sign * delta_n + gate(delta_s, overlap, options.gate_rate) - w_side
-    follow = -delta_s - options.follow_time_gap * _soft_plus(closing) - overlap
+    follow = (-delta_s - options.follow_time_gap * _soft_plus(closing) - overlap
+              - options.follow_gap)
     return c_side * side + c_follow * follow
 
 

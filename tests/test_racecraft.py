@@ -46,12 +46,12 @@ def test_the_side_rows_ask_for_room_only_while_the_cars_overlap_along_the_track(
 
 
 def test_the_follow_row_keeps_a_gap_that_grows_with_the_closing_speed():
-    overlap = OPTIONS.overlap_length(CAR.length, CAR.length)
+    overlap = OPTIONS.overlap_length(CAR.length, CAR.length) + OPTIONS.follow_gap
     gap = overlap + OPTIONS.follow_time_gap * 10.0  # closing at 10 m/s
     rows = sides.row_values("follow", np.array([-gap - 0.1, -gap + 0.1]), np.zeros(2),
                             np.full(2, 10.0), SIZE, SIZE, OPTIONS)
     assert rows[0] > 0 > rows[1]
-    # As fast as the target, or slower: the overlap length is enough.
+    # As fast as the target, or slower: the overlap length and the standing gap.
     rows = sides.row_values("follow", np.array([-overlap - 0.1, -overlap + 0.1]),
                             np.zeros(2), np.array([0.0, -5.0]), SIZE, SIZE, OPTIONS)
     assert rows[0] > 0 > rows[1]
@@ -61,7 +61,7 @@ def test_the_terminal_row_counts_the_braking_distance_to_the_targets_speed():
     scalars = sides.mode_scalars("follow", SIZE, SIZE, v_target=40.0, decel=10.0,
                                  options=OPTIONS)
     # Closing at 10 m/s with 10 m/s^2 of braking: 5 m more, then no longer closing.
-    need = OPTIONS.overlap_length(CAR.length, CAR.length) + 5
+    need = OPTIONS.overlap_length(CAR.length, CAR.length) + OPTIONS.follow_gap + 5
     assert float(sides.terminal_row(-need - 0.2, 0.0, 50.0, scalars, OPTIONS)) > 0
     assert float(sides.terminal_row(-need + 0.2, 0.0, 50.0, scalars, OPTIONS)) < 0
     # Not closing: the overlap length.
