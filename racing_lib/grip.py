@@ -32,7 +32,8 @@ def _lateral_limits(car: VehicleParams) -> np.ndarray:
 
 
 def braking_share(speed: Any, lateral_acceleration: Any, car: VehicleParams) -> Any:
-    """The share of the straight-line braking (:func:`braking_deceleration`) that the
+    """The share of the straight-line braking
+    (:func:`racing_lib.vehicle.braking_deceleration`) that the
     friction ellipse leaves while the car turns [-]: sqrt(1 - (a_y / a_y,max(v))^2), 0
     at the lateral limit a_y,max of :func:`lateral_limit` (a table over speed, built once
     per car in about 0.4 s).

@@ -32,7 +32,7 @@ deceleration a_b, the ego car closes d_b = c_N^2 / (2 a_b) more, and the row of 
 must hold at Delta s_N + d_b too (a car beside the target is safe where it is; a car
 behind it in its lane must be able to stay behind). a_b is ``brake_fraction`` of the
 braking that the friction ellipse leaves at the plan's end: in a bend taken near the
-tyres' lateral limit little is left (:func:`racing_lib.vehicle.braking_share`), so a car
+tyres' lateral limit little is left (:func:`racing_lib.grip.braking_share`), so a car
 may close in on its target there only as fast as it can still drop back.
 
 Every row has a slack sigma_k >= 0 with the exact (L1) penalty ``penalty`` sigma_k in the
@@ -125,8 +125,7 @@ class RacecraftOptions:
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",
-                     "side_lookahead",
-                     "side_room_margin", "engage_time"):
+                     "side_lookahead", "side_room_margin", "engage_time"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
                                  f"got {getattr(self, name)}")
