@@ -62,7 +62,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from racing_lib import costs, sides
+from racing_lib import cornering, costs, sides
 from racing_lib.grip import braking_share
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
@@ -296,6 +296,7 @@ CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner.
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 TERMINAL_STAGES = 5  # the last stages of a plan whose grip the terminal braking counts on
 MIN_BRAKE_SHARE = 0.15  # the least share of the braking the terminal set counts on
+_CORNER_ROWS = 2  # the terminal cornering rows of racing_lib.cornering (right, left edge)
 
 
 def _fit(v: np.ndarray, n: int) -> np.ndarray:
@@ -494,6 +495,9 @@ class Planner:
         N = opt.horizon
         room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
+        # The outside edges' curvature along the line, for the terminal cornering rows.
+        self._outside = (None if racecraft is None
+                         else cornering.outside_curvatures(line, track))
         # Constraint rows: x0 (6), then per stage k = 0..N the path rows (left edge, right
         # edge, speed), then per step k = 0..N-1 the shooting gap (6) and the steering rate,
         # then the room to the left and right edges extrapolated past the horizon.
@@ -678,6 +682,10 @@ class Planner:
             n_o = ca.SX.sym("side_n", N + 1)  # the target's lateral position
             v_o = ca.SX.sym("side_v", N + 1)  # the target's speed
             sigma = ca.SX.sym("side_slack", N + 1)
+            corner = ca.SX.sym("corner", cornering.N_PARAMETERS)
+            # The terminal cornering rows (racing_lib.cornering) share the track slack.
+            side_rows += [row + slack[N] for row in cornering.rows(
+                margins[N][0], margins[N][1], speeds[N], corner, rc.corner_time)]
             for k in range(1, N + 1):
                 side_rows.append(sides.row(ds0[k] + s_proj[k], laterals[k] - n_o[k],
                                            speeds[k] - v_o[k], scalars, rc) + sigma[k - 1])
@@ -685,7 +693,7 @@ class Planner:
                                                 speeds[N], scalars, rc) + sigma[N])
             J += rc.penalty * ca.sum1(sigma)
             z = ca.vertcat(z, sigma)
-            p = ca.vertcat(p, scalars, ds0, n_o, v_o)
+            p = ca.vertcat(p, scalars, ds0, n_o, v_o, corner)
         g = ca.vertcat(X[:, 0] - x0, *path_rows, *shooting_rows, *edge_rows, *side_rows)
         assert g.numel() == self.lbg.size + len(side_rows)
         deadline = {} if opt.deadline is None else {"max_wall_time": float(opt.deadline)}
@@ -781,11 +789,15 @@ class Planner:
                          s_guess: np.ndarray, states: np.ndarray) -> np.ndarray:
         """The racecraft rows' parameters: the mode's scalars, then per stage the warm
         start's arc length less the target's, the target's lateral position and its speed
-        (all zero without ``side``: the rows are then 0 + slack >= 0, inert); ``states``
-        are the warm start's (N + 1, 6)."""
-        N, dt, line = self.options.horizon, self.options.dt, self.line
+        (all zero without ``side``: the rows are then 0 + slack >= 0, inert), then the
+        cornering rows' (for the warm start's end); ``states`` are the warm start's
+        (N + 1, 6)."""
+        N, dt, line, rc = self.options.horizon, self.options.dt, self.line, self.racecraft
+        end_speed = float(np.hypot(states[N, 3], states[N, 4]))
+        corner = cornering.parameters(self._outside, line, float(s_guess[N]), end_speed,
+                                      self.car, rc.corner_time, rc.corner_share)
         if side is None:
-            return np.zeros(sides.N_TARGET_SCALARS + 3 * (N + 1))
+            return np.r_[np.zeros(sides.N_TARGET_SCALARS + 3 * (N + 1)), corner]
         if not 0 <= side.index < len(opponents):
             raise ValueError(f"Planner.solve: side.index {side.index} is not one of the "
                              f"{len(opponents)} opponents")
@@ -801,7 +813,7 @@ class Planner:
                                      (o.length, o.width), float(f[N, 3]),
                                      self.terminal_braking(states[-TERMINAL_STAGES:]),
                                      self.racecraft)
-        return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o, f[:, 3]]
+        return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o, f[:, 3], corner]
 
     def braking(self, speed: float) -> float:
         """The car's straight-line braking deceleration at ``speed`` [m/s] [m/s^2]."""
@@ -844,7 +856,7 @@ class Planner:
                              "and at least one opponent")
         problem = self._problem(len(opponents))
         n_z = self._n_x + self._n_u + (3 if rows else 2) * (opt.horizon + 1)
-        n_g = self.lbg.size + (opt.horizon + 1 if rows else 0)
+        n_g = self.lbg.size + (opt.horizon + 1 + _CORNER_ROWS if rows else 0)
         if guess is not None:
             z0 = np.asarray(guess, dtype=float)
         elif self._z_prev is not None:
@@ -868,8 +880,8 @@ class Planner:
         if rows:
             lbx, ubx = np.r_[lbx, np.zeros(opt.horizon + 1)], np.r_[ubx, np.full(
                 opt.horizon + 1, np.inf)]
-            lbg, ubg = np.r_[lbg, np.zeros(opt.horizon + 1)], np.r_[ubg, np.full(
-                opt.horizon + 1, np.inf)]
+            n_rows = opt.horizon + 1 + _CORNER_ROWS
+            lbg, ubg = np.r_[lbg, np.zeros(n_rows)], np.r_[ubg, np.full(n_rows, np.inf)]
         t0 = time.perf_counter()
         solver = problem.solver(warm)
         sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kwargs)
@@ -1040,9 +1052,12 @@ class Planner:
         n_shooting = N * (N_STATES + 1)
         shooting = _shift_rows(lam[N_STATES + n_path:N_STATES + n_path + n_shooting]
                                .reshape(N, N_STATES + 1))
-        rest = lam[N_STATES + n_path + n_shooting:]  # the edge rows, then racecraft's
-        if rest.size > 2:  # the stage rows move on, the terminal row stays
-            rest = np.r_[rest[:2], _shift_rows(rest[2:-1, None]).ravel(), rest[-1:]]
+        # The edge rows, then racecraft's: cornering, per stage, terminal. The stage rows
+        # move on; the others stay.
+        rest = lam[N_STATES + n_path + n_shooting:]
+        if rest.size > 2:
+            fixed = 2 + _CORNER_ROWS
+            rest = np.r_[rest[:fixed], _shift_rows(rest[fixed:-1, None]).ravel(), rest[-1:]]
         return np.r_[lam[:N_STATES], path.ravel(), shooting.ravel(), rest]
 
     def _step_numeric(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -311,13 +311,21 @@ class RacecraftPlanner(OvertakingPlanner):
         return float(sides.terminal_row(delta_s, 0.0, speed, scalars, rc)) >= 0.0
 
     def _closed(self, state: np.ndarray, target: Opponent) -> set[str]:
-        """The sides of ``target`` that close within ``side_lookahead`` while the ego car
-        is still behind it (alongside, its side is kept: the rows let it drop back)."""
+        """The sides of ``target`` that close while the ego car is still behind it
+        (alongside, its side is kept: the rows let it drop back), before the pass would
+        be done at today's closing speed and ``pass_margin`` after (at least the horizon,
+        at most ``side_lookahead``): a squeeze after the ego car is past is no reason to
+        close."""
         rc = self.racecraft
         dx, _ = to_frame(state[0], state[1], target.x, target.y, target.phi)
-        if dx > -rc.overlap_length(self.car.length, target.length):
+        overlap = rc.overlap_length(self.car.length, target.length)
+        if dx > -overlap:
             return set()
-        return closed_sides(target, self.track, self.car.width, rc.side_lookahead,
+        closing = float(np.hypot(state[3], state[4])) - target.speed
+        past = (-dx + overlap) / max(closing, 1e-3) + rc.pass_margin
+        horizon = self.options.horizon * self.options.dt
+        lookahead = min(max(past, horizon), rc.side_lookahead)
+        return closed_sides(target, self.track, self.car.width, lookahead,
                             self.options.dt, rc.side_room_margin)
 
     def _decide_afresh(self, state: np.ndarray, s0: float, u_prev: np.ndarray,

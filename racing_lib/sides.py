@@ -85,11 +85,14 @@ class RacecraftOptions:
         reconsider: steps after which a stored mode is decided afresh (default 5).
         switch_margin: a fresh decision keeps the stored mode unless another is cheaper
             by more than this (default 0.5, in cost units: about 0.5 m of progress).
-        side_lookahead: a side is closed when, within this time of the target's forecast,
-            the room between its flank and that edge is less than the ego car's width
-            plus ``side_room_margin`` [s] (default 2; the forecast must reach this far).
-            A closed side is no candidate while the ego car is still behind the target.
+        side_lookahead: a side is closed when, before the ego car would be past the
+            target at today's closing speed and ``pass_margin`` after, the room between the target's flank and
+            that edge is less than the ego car's width plus ``side_room_margin``; the
+            look at the target's forecast reaches that far, at least the NMPC's horizon
+            and at most this time [s] (default 5; the forecast must reach this far). A
+            closed side is no candidate while the ego car is still behind the target.
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
+        pass_margin: see ``side_lookahead`` [s] (default 1).
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
         keep_committed_sides: no side closes for a car that can no longer brake in behind
@@ -97,6 +100,10 @@ class RacecraftOptions:
         engage_time: the rows of an opponent ahead start when the car would reach it
             within this time even after braking to its speed, or when a plan comes within
             T_d of it (Algorithm 1's vicinity) [s] (default 2).
+        corner_time: T of the terminal cornering rows (:mod:`racing_lib.cornering`): how
+            far past the horizon the bend ahead is looked at [s] (default 1.5).
+        corner_share: the share of the tyres' lateral limit those rows count on [-]
+            (default 1).
         candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
             times that from a cold start): a candidate that needs more is dropped, where
             the planner's own limit would let a hopeless one run for seconds.
@@ -116,16 +123,20 @@ class RacecraftOptions:
     feasibility_tol: float = 0.02
     reconsider: int = 5
     switch_margin: float = 0.5
-    side_lookahead: float = 2.0
+    side_lookahead: float = 5.0
     side_room_margin: float = 0.5
+    pass_margin: float = 1.0
     engage_time: float = 2.0
+    corner_time: float = 1.5
+    corner_share: float = 1.0
     candidate_max_iter: int = 30
     guard_steps: int = 5
     keep_committed_sides: bool = False
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",
-                     "side_lookahead", "side_room_margin", "engage_time"):
+                     "side_lookahead", "side_room_margin", "engage_time", "corner_time",
+                     "pass_margin"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
                                  f"got {getattr(self, name)}")
@@ -133,9 +144,10 @@ class RacecraftOptions:
             if not getattr(self, name) > 0:
                 raise ValueError(f"RacecraftOptions.{name} must be positive, "
                                  f"got {getattr(self, name)}")
-        if not 0 < self.brake_fraction <= 1:
-            raise ValueError(f"RacecraftOptions.brake_fraction must be in (0, 1], "
-                             f"got {self.brake_fraction}")
+        for name in ("brake_fraction", "corner_share"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"RacecraftOptions.{name} must be in (0, 1], "
+                                 f"got {getattr(self, name)}")
         if self.switch_margin < 0:
             raise ValueError(f"RacecraftOptions.switch_margin must be >= 0, "
                              f"got {self.switch_margin}")
