@@ -56,7 +56,7 @@ def outside_curvatures(line: Raceline, track: Track) -> np.ndarray:
     positive number [1/m].
     On a ring of radius R turning left, the first row is 1 / (R + w_right), the second 0.
     """
-    s_track = np.asarray(track.project(line.x, line.y), dtype=float)
+    s_track = np.asarray(track.project(line.x, line.y)[0], dtype=float)
     grid = np.r_[track.s, track.length]
 
     def at(values: np.ndarray) -> np.ndarray:

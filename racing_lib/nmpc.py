@@ -796,8 +796,10 @@ class Planner:
         end_speed = float(np.hypot(states[N, 3], states[N, 4]))
         corner = cornering.parameters(self._outside, line, float(s_guess[N]), end_speed,
                                       self.car, rc.corner_time, rc.corner_share)
-        if side is None:
-            return np.r_[np.zeros(sides.N_TARGET_SCALARS + 3 * (N + 1)), corner]
+        if side is None:  # inert rows: all zero, with a braking of 1 (no 0 / 0)
+            inert = np.zeros(sides.N_TARGET_SCALARS + 3 * (N + 1))
+            inert[sides.N_TARGET_SCALARS - 1] = 1.0
+            return np.r_[inert, corner]
         if not 0 <= side.index < len(opponents):
             raise ValueError(f"Planner.solve: side.index {side.index} is not one of the "
                              f"{len(opponents)} opponents")

@@ -86,11 +86,12 @@ class RacecraftOptions:
         switch_margin: a fresh decision keeps the stored mode unless another is cheaper
             by more than this (default 0.5, in cost units: about 0.5 m of progress).
         side_lookahead: a side is closed when, before the ego car would be past the
-            target at today's closing speed and ``pass_margin`` after, the room between the target's flank and
-            that edge is less than the ego car's width plus ``side_room_margin``; the
-            look at the target's forecast reaches that far, at least the NMPC's horizon
-            and at most this time [s] (default 5; the forecast must reach this far). A
-            closed side is no candidate while the ego car is still behind the target.
+            target at today's closing speed and ``pass_margin`` after, the room between
+            the target's flank and that edge is less than the ego car's width plus
+            ``side_room_margin``; the look at the target's forecast reaches that far, at
+            least the NMPC's horizon and at most this time [s] (default 5; the forecast
+            must reach this far). A closed side is no candidate while the ego car is
+            still behind the target.
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
         pass_margin: see ``side_lookahead`` [s] (default 1).
         guard_steps: steps in a row the last applied plan goes on when every candidate is

@@ -319,3 +319,25 @@ def test_a_target_closed_on_fast_is_engaged_before_the_plan_comes_near_it(oval_m
     # As fast as the car, or 60 m ahead and 2 m/s slower: not yet.
     assert planner._engaged(x0, 0.0, [target(30.0, 60.0)]) is None
     assert planner._engaged(x0, 0.0, [target(60.0, 58.0)]) is None
+
+
+def test_a_side_closes_only_if_its_room_goes_before_the_pass_would_be_done(oval_mincurv):
+    """The oval's line takes a slow car 400 m on to its left edge 1.25 s later. Far
+    behind and closing slowly, the pass would not be done by then: the left is closed.
+    10 m behind and closing at 25 m/s it is done in 0.64 s, so the left stays open, unless
+    pass_margin (1 s) more must be clear too."""
+    from racing_lib.overtaking import closed_sides
+
+    track, line = oval_mincurv
+    pred = predict_along(line, 400.0, 0.0, 20.0, 125, 0.04)
+    target = Opponent(*pred[0, :3], 20.0, prediction=pred, s=400.0)
+    assert closed_sides(target, track, CAR.width, 1.3, 0.04, 0.5) == {"left"}
+    assert not closed_sides(target, track, CAR.width, 1.2, 0.04, 0.5)
+    slow_far = start_state(line, 360.0, speed=24.0)
+    fast_near = start_state(line, 390.0, speed=45.0)
+    plain = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    tight = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                             racecraft=RacecraftOptions(pass_margin=0.0))
+    assert plain._closed(slow_far, target) == tight._closed(slow_far, target) == {"left"}
+    assert not tight._closed(fast_near, target)
+    assert plain._closed(fast_near, target) == {"left"}
