@@ -3,27 +3,33 @@ over the outside edge (ours).
 
 The terminal row of :mod:`racing_lib.sides` asks that the plan's last state can still
 brake in behind its target; it says nothing about the bend that goes on past the
-horizon. A plan can therefore end on the outside of a long bend at a speed the tyres
-cannot hold there: one second later no plan stays on the track. This row looks a time
-T (``RacecraftOptions.corner_time``) past the plan's last stage N. With the speed v
-held, the tyres' lateral limit a_y,max(v) (:func:`racing_lib.vehicle.lateral_limit`)
-used in full, and the outside edge curving at kappa(t), the edge closes in on the car
-at v^2 kappa(t) - a_y,max(v) when that is positive. Started parallel to the edge, the
-car drifts towards it by
+horizon. A plan can therefore end heading for the outside of a bend at a speed the
+tyres cannot turn away at: one second later no plan stays on the track. These rows look
+a time T (``RacecraftOptions.corner_time``) past the plan's last stage N, with the speed
+v held and the tyres' lateral limit a_y,max(v) (:func:`racing_lib.vehicle.lateral_limit`)
+used in full to turn away from the edge. Where the outside edge curves at kappa(t), the
+edge takes v^2 kappa(t) of that, so the car's distance towards the edge grows as
 
-    d(v) = int_0^T (T - t) max(v^2 kappa(t) - a_y,max(v), 0) dt
-         ~ sum_j (T - t_j) max(v^2 kappa_j - a_y,max(v), 0) Delta t,
+    x(t) = u t + int_0^t (t - tau) (v^2 kappa(tau) - a_y,max(v)) dtau,
 
-with J samples t_j = (j + 1/2) Delta t, Delta t = T / J, and kappa_j the largest
-curvature of that edge over the j-th stretch of v_bar T (v_bar the warm start's last
-speed). The row, for each edge (the right one in left-hand bends, the left one in
-right-hand bends), is
+with u the rate at which the plan closes on that edge at its end (the fall of its room
+over the last step). On J stretches of Delta t = T / J, kappa_i the largest curvature of
+the edge over the i-th stretch of v_bar T (v_bar the warm start's last speed):
 
-    m_out,N - d(v_N) >= 0,
+    x_j = u t_j + sum_{i<j} (t_j - t_i) (v^2 kappa_i - a_y,max(v)) Delta t,
+    t_j = j Delta t,  t_i = (i + 1/2) Delta t,
+
+and the rows, for each edge (the right one in left-hand bends, the left one in
+right-hand bends) and j = 1..J, are
+
+    m_out,N - x_j >= 0,
 
 with m_out,N the plan's room to that edge at its last stage (the track-limit rows' own,
-so the two share their slack and a candidate that breaks it is dropped like one that
-leaves the track). a_y,max(v) enters linearised at v_bar; max(., 0) is rounded.
+so the two share their slack and a candidate that breaks them is dropped like one that
+leaves the track). A car parallel to the edge (u = 0) drifts out only where the bend
+asks more than the tyres give; one still closing on the edge must have the room to turn
+away (u^2 / (2 (a_y,max - v^2 kappa)) in a steady bend). a_y,max(v) enters linearised
+at v_bar.
 
 The edges' curvature comes from the centreline's: an edge at offset w to the left has
 kappa / (1 - w kappa) (the left one w = w_left, the right one w = -w_right).
@@ -35,7 +41,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from racing_lib._ops import ops_for
 from racing_lib.grip import LIMIT_SPEEDS, _lateral_limits
 
 if TYPE_CHECKING:
@@ -47,7 +52,6 @@ SAMPLES = 6
 """J: stretches of the look past the horizon, each with its own curvature."""
 POINTS_PER_SAMPLE = 4  # curvature read at this many points per stretch, the largest kept
 N_PARAMETERS = 2 * SAMPLES + 2  # kappa_j of the right edge, of the left edge, a_0, a_1
-ROUNDING = 0.05  # m/s^2, the rounding of max(., 0) in the drift
 
 
 def outside_curvatures(line: Raceline, track: Track) -> np.ndarray:
@@ -90,33 +94,41 @@ def parameters(curvatures: np.ndarray, line: Raceline, s_end: float, speed: floa
     return np.r_[kappas[0], kappas[1], share * (value - slope * v), share * slope]
 
 
-def drift(speed: Any, kappas: Any, a0: Any, a1: Any, corner_time: float) -> Any:
-    """d(v): how far the outside edge closes in on a car at ``speed`` [m/s] over the
-    time T = ``corner_time`` [s] with curvatures ``kappas`` (J of them) [1/m] and the
-    lateral limit a_0 + a_1 v [m/s^2], in metres (numbers or CasADi).
+def approach(closing: Any, speed: Any, kappas: Any, a0: Any, a1: Any,
+             corner_time: float) -> list[Any]:
+    """x_1..x_J: how far the car has come towards the outside edge after each stretch
+    [m] (numbers or CasADi), closing on it at ``closing`` [m/s] now, at ``speed`` [m/s],
+    with the edge's curvatures ``kappas`` (J) [1/m] and the lateral limit a_0 + a_1 v
+    [m/s^2] over T = ``corner_time`` [s].
 
     Example:
-        >>> t = 1.5  # a constant excess e drifts e T^2 / 2
-        >>> round(float(drift(50.0, [0.01] * SAMPLES, 24.0, 0.0, t)), 3)
-        1.126
+        >>> t = 1.5  # parallel to the edge, a constant excess e drifts e T^2 / 2
+        >>> round(float(approach(0.0, 50.0, [0.01] * SAMPLES, 24.0, 0.0, t)[-1]), 3)
+        1.125
     """
-    op = ops_for(speed, a0)
     dt = corner_time / SAMPLES
-    total = 0.0
-    for j in range(SAMPLES):
-        excess = speed**2 * kappas[j] - (a0 + a1 * speed)
-        total = total + (corner_time - (j + 0.5) * dt) * dt * 0.5 * (
-            excess + op.sqrt(excess**2 + ROUNDING**2))
-    return total
+    excess = [speed**2 * kappas[i] - (a0 + a1 * speed) for i in range(SAMPLES)]
+    out = []
+    for j in range(1, SAMPLES + 1):
+        t = j * dt
+        x = closing * t
+        for i in range(j):
+            x = x + (t - (i + 0.5) * dt) * dt * excess[i]
+        out.append(x)
+    return out
 
 
-def rows(margin_left: Any, margin_right: Any, speed: Any, corner: Any,
-         corner_time: float) -> list[Any]:
-    """The two rows (>= 0 when met) at the plan's last stage: the room to the right edge
-    less the drift towards it in left-hand bends, and the same on the left [m].
-    ``corner``: the :func:`parameters` (N_PARAMETERS of them)."""
+def rows(margins_before: tuple[Any, Any], margins: tuple[Any, Any], speed: Any,
+         corner: Any, corner_time: float, dt: float) -> list[Any]:
+    """The 2 J rows (>= 0 when met) at the plan's last stage: the room to the right edge
+    less x_j in left-hand bends, then the same for the left edge [m]. ``margins`` are the
+    plan's rooms (left, right) at its last stage, ``margins_before`` one step of ``dt``
+    [s] earlier; ``corner``: the :func:`parameters` (N_PARAMETERS of them)."""
     a0, a1 = corner[2 * SAMPLES], corner[2 * SAMPLES + 1]
-    right = [corner[j] for j in range(SAMPLES)]
-    left = [corner[SAMPLES + j] for j in range(SAMPLES)]
-    return [margin_right - drift(speed, right, a0, a1, corner_time),
-            margin_left - drift(speed, left, a0, a1, corner_time)]
+    out = []
+    for side, first in ((1, 0), (0, SAMPLES)):
+        closing = (margins_before[side] - margins[side]) / dt
+        kappas = [corner[first + j] for j in range(SAMPLES)]
+        out += [margins[side] - x
+                for x in approach(closing, speed, kappas, a0, a1, corner_time)]
+    return out

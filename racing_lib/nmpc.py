@@ -296,7 +296,7 @@ CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner.
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 TERMINAL_STAGES = 5  # the last stages of a plan whose grip the terminal braking counts on
 MIN_BRAKE_SHARE = 0.15  # the least share of the braking the terminal set counts on
-_CORNER_ROWS = 2  # the terminal cornering rows of racing_lib.cornering (right, left edge)
+_CORNER_ROWS = 2 * cornering.SAMPLES  # the terminal cornering rows (racing_lib.cornering)
 
 
 def _fit(v: np.ndarray, n: int) -> np.ndarray:
@@ -685,7 +685,8 @@ class Planner:
             corner = ca.SX.sym("corner", cornering.N_PARAMETERS)
             # The terminal cornering rows (racing_lib.cornering) share the track slack.
             side_rows += [row + slack[N] for row in cornering.rows(
-                margins[N][0], margins[N][1], speeds[N], corner, rc.corner_time)]
+                (margins[N - 1][0], margins[N - 1][1]), (margins[N][0], margins[N][1]),
+                speeds[N], corner, rc.corner_time, opt.dt)]
             for k in range(1, N + 1):
                 side_rows.append(sides.row(ds0[k] + s_proj[k], laterals[k] - n_o[k],
                                            speeds[k] - v_o[k], scalars, rc) + sigma[k - 1])

@@ -29,21 +29,23 @@ def test_the_outside_edge_of_a_left_hand_bend_curves_less_than_its_centreline(ov
     assert left.max() < 3e-3 and np.median(left) == 0.0
 
 
-def test_the_drift_is_the_excess_over_the_limit_integrated_twice():
-    t = 1.5
-    below = cornering.drift(40.0, [0.01] * cornering.SAMPLES, 20.0, 0.0, t)
-    assert 0.0 < below < 1e-3  # 16 of 20 m/s^2: only the rounding's trace
-    # A constant excess e drifts e T^2 / 2; the rounding adds e (sqrt(1 + r^2/e^2) - 1)/2.
-    assert cornering.drift(50.0, [0.01] * cornering.SAMPLES, 23.0, 0.0, t) == pytest.approx(
-        2.0 * t**2 / 2, rel=1e-3)
-    # Curvature late in the look counts less than early: less time to drift.
-    early = [0.012] + [0.0] * (cornering.SAMPLES - 1)
-    late = [0.0] * (cornering.SAMPLES - 1) + [0.012]
-    assert cornering.drift(50.0, early, 20.0, 0.0, t) > 5 * cornering.drift(
-        50.0, late, 20.0, 0.0, t)
-    speeds = np.array([30.0, 40.0, 50.0, 60.0])
-    drifts = [cornering.drift(v, [0.01] * cornering.SAMPLES, 10.0, 0.1, t) for v in speeds]
-    assert np.all(np.diff(drifts) > 0)
+def test_the_approach_to_the_edge_is_the_closing_and_the_excess_integrated():
+    t, J = 1.5, cornering.SAMPLES
+    # Parallel to the edge, below the limit: the car turns away (x < 0 throughout).
+    assert max(cornering.approach(0.0, 40.0, [0.01] * J, 20.0, 0.0, t)) < 0.0
+    # A constant excess e drifts e t^2 / 2.
+    x = cornering.approach(0.0, 50.0, [0.01] * J, 23.0, 0.0, t)
+    times = t / J * np.arange(1, J + 1)
+    assert x == pytest.approx(2.0 * times**2 / 2)
+    # Closing at u with spare grip a: the peak is u^2 / (2 a), reached at u / a.
+    u, spare = 6.0, 8.0
+    x = cornering.approach(u, 50.0, [0.0] * J, spare, 0.0, t)
+    assert max(x) == pytest.approx(u**2 / (2 * spare), rel=0.05)
+    # A bend late in the look counts less than one early: less time to drift.
+    early = [0.012] + [0.0] * (J - 1)
+    late = [0.0] * (J - 1) + [0.012]
+    assert max(cornering.approach(0.0, 50.0, early, 20.0, 0.0, t)) > 0.0 > max(
+        cornering.approach(0.0, 50.0, late, 20.0, 0.0, t))
 
 
 def test_the_parameters_linearise_the_lateral_limit_at_the_plans_end_speed(oval_mincurv):
@@ -61,29 +63,28 @@ def test_the_parameters_linearise_the_lateral_limit_at_the_plans_end_speed(oval_
     assert p[cornering.SAMPLES:2 * cornering.SAMPLES].max() < 3e-3  # the spline's wiggle
 
 
-def test_a_plan_into_a_bend_ends_slow_enough_to_hold_the_outside_edge(oval_mincurv):
-    """Towards the oval's bend at 97 % of the line's speed, a car far ahead (rows inert,
-    the cornering rows on): counting on 80 % of the lateral limit the plan ends slower
-    than counting on all of it, and each ends with at least the drift of its own rows
-    between the car and the right edge."""
+def test_a_plan_into_a_bend_ends_with_the_room_its_cornering_rows_ask_for(oval_mincurv):
+    """Towards the oval's bend at 97 % of the line's speed, a car far ahead (target rows
+    inert, the cornering rows on): the NLP carries 2 J rows more than the target's, and
+    the plan ends with at least the approach of those rows between it and the right
+    edge, computed again from its last two states."""
     track, line = oval_mincurv
     options = NMPCOptions(max_opponents=1)
     s0 = 100.0
     x0 = start_state(line, s0, speed=0.97 * float(line.speed_at(s0)))
     pred = predict_along(line, s0 + 200.0, 0.0, 25.0, options.horizon, options.dt)
     far = Opponent(*pred[0, :3], 25.0, prediction=pred, s=s0 + 200.0)
-    ends = {}
-    for share in (1.0, 0.8):
-        planner = Planner(line, track, CAR, options,
-                          racecraft=RacecraftOptions(corner_share=share))
-        plan = planner.solve(x0, s0, np.zeros(2), [far])
-        assert plan.success and plan.edge_slack < 0.02, share
-        end = plan.states[-1]
-        ends[share] = speed = float(np.hypot(end[3], end[4]))
-        corner = cornering.parameters(planner._outside, line, float(plan.s[-1]), speed,
-                                      CAR, 1.5, share)
-        need = cornering.drift(speed, corner[:cornering.SAMPLES], corner[-2], corner[-1],
-                               1.5)
-        _, right = track.room(end[:1], end[1:2], keep=0.5 * CAR.width)
-        assert need > 1.0 and float(right[0]) >= need - 0.05, share
-    assert ends[0.8] < ends[1.0] - 2.0
+    planner = Planner(line, track, CAR, options, racecraft=RacecraftOptions())
+    plan = planner.solve(x0, s0, np.zeros(2), [far])
+    assert plan.success and plan.edge_slack < 0.02
+    rows = planner._problem(1).nlp["g"].numel() - planner.lbg.size
+    assert rows == options.horizon + 1 + 2 * cornering.SAMPLES
+    end, before = plan.states[-1], plan.states[-2]
+    speed = float(np.hypot(end[3], end[4]))
+    corner = cornering.parameters(planner._outside, line, float(plan.s[-1]), speed, CAR, 1.5)
+    _, right = track.room(end[:1], end[1:2], keep=0.5 * CAR.width)
+    _, right_before = track.room(before[:1], before[1:2], keep=0.5 * CAR.width)
+    closing = float(right_before[0] - right[0]) / options.dt
+    need = max(cornering.approach(closing, speed, corner[:cornering.SAMPLES], corner[-2],
+                                  corner[-1], 1.5))
+    assert float(right[0]) >= need - 0.05
