@@ -133,8 +133,9 @@ class RacecraftPlanner(OvertakingPlanner):
             planner's candidates' NLPs are reused too.
 
     Counters: ``dropped`` (candidates that broke their rows or did not converge),
-    ``guarded`` (steps on which every candidate was dropped and the follow driver
-    steered), ``switches`` (changes of side for the same target).
+    ``edge_relaxed`` (steps on which every candidate was dropped but one that met its
+    rows and left the track by at most ``relaxed_edge`` was applied), ``guarded`` (steps
+    on which none was applied), ``switches`` (changes of side for the same target).
     """
 
     def __init__(self, line: Raceline, track: Track, car: VehicleParams,
@@ -146,6 +147,7 @@ class RacecraftPlanner(OvertakingPlanner):
         self.racecraft = racecraft or RacecraftOptions()
         self.dropped = 0
         self.guarded = 0
+        self.edge_relaxed = 0
         self._guard_run = 0  # guarded steps in a row
         self._fresh: set[str] = set()  # candidates that converged on the last step
         self._since_decision = 0  # steps since the candidates were last all solved
@@ -209,6 +211,12 @@ class RacecraftPlanner(OvertakingPlanner):
     def _meets(self, plan: Plan) -> bool:
         tol = self.racecraft.feasibility_tol
         return plan.success and plan.violation <= tol and plan.edge_slack <= tol
+
+    def _meets_rows(self, plan: Plan) -> bool:
+        """Meets its racecraft rows, and leaves the track by at most ``relaxed_edge``."""
+        rc = self.racecraft
+        return (plan.success and plan.violation <= rc.feasibility_tol
+                and plan.edge_slack <= rc.relaxed_edge)
 
     def _guess(self, mode: str, state: np.ndarray, u_prev: np.ndarray, target: Opponent,
                s0: float) -> np.ndarray:
@@ -355,7 +363,12 @@ class RacecraftPlanner(OvertakingPlanner):
             if stored in good and plans[stored].cost <= plans[best].cost + margin:
                 best = stored
         else:
-            return self._guard(state, s0, u_prev, target, seen[near], plans)
+            # Clear of the target, a little over the edge: better than the guard's driver.
+            safe = [m for m in modes if self._meets_rows(plans[m])]
+            if not safe:
+                return self._guard(state, s0, u_prev, target, seen[near], plans)
+            best = min(safe, key=lambda m: plans[m].edge_slack)
+            self.edge_relaxed += 1
         chosen = results[best]
         self._guard_run = 0
         self.main.adopt(chosen.z, chosen.lam)

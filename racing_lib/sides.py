@@ -94,6 +94,10 @@ class RacecraftOptions:
             still behind the target.
         side_room_margin: see ``side_lookahead`` [m] (default 0.5).
         pass_margin: see ``side_lookahead`` [s] (default 1).
+        relaxed_edge: when every candidate is dropped, the one that meets its rows and
+            leaves the track by least is applied still if that is at most this [m]
+            (default 1; 0: never), before the guard: a plan clear of the target a little
+            over the edge does less harm than the guard's driver braking in a bend.
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
         keep_committed_sides: no side closes for a car that can no longer brake in behind
@@ -131,13 +135,14 @@ class RacecraftOptions:
     corner_time: float = 1.5
     corner_share: float = 1.0
     candidate_max_iter: int = 30
+    relaxed_edge: float = 1.0
     guard_steps: int = 5
     keep_committed_sides: bool = False
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",
                      "side_lookahead", "side_room_margin", "engage_time", "corner_time",
-                     "pass_margin"):
+                     "pass_margin", "relaxed_edge"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
                                  f"got {getattr(self, name)}")

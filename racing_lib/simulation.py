@@ -498,6 +498,8 @@ class RaceLog:
             "dropped_candidates": int(self.extra.get("dropped_candidates", 0)),
             # steps on which every candidate was dropped (the last plan, then the follow driver)
             "guarded_steps": int(self.extra.get("guarded_steps", 0)),
+            # steps on which a candidate a little over the edge was applied instead
+            "edge_relaxed_steps": int(self.extra.get("edge_relaxed_steps", 0)),
             "forecast_error": self.extra.get("forecast_error", {}),
         }
 
@@ -768,6 +770,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                           "violating_plans": violating, "edge_slack_steps": edge_slack_steps,
                           "dropped_candidates": int(getattr(planner, "dropped", 0)),
                           "guarded_steps": int(getattr(planner, "guarded", 0)),
+                          "edge_relaxed_steps": int(getattr(planner, "edge_relaxed", 0)),
                           **events,
                           "forecast_error": _forecast_errors(predicted, states[1:], N)})
 
@@ -898,6 +901,7 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "corner_track_limit_violations": summary["corner_track_limit_violations"],
             "violating_plans": summary["violating_plans"],
             "guarded_steps": summary["guarded_steps"],
+            "edge_relaxed_steps": summary["edge_relaxed_steps"],
             "forecast_error": summary["forecast_error"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
             "log": log} | ({} if safety is None
