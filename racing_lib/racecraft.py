@@ -364,7 +364,8 @@ class RacecraftPlanner(OvertakingPlanner):
                 best = stored
         else:
             # Clear of the target, a little over the edge: better than the guard's driver.
-            safe = [m for m in modes if self._meets_rows(plans[m])]
+            safe = ([m for m in modes if self._meets_rows(plans[m])]
+                    if self.racecraft.relaxed_edge > 0 else [])
             if not safe:
                 return self._guard(state, s0, u_prev, target, seen[near], plans)
             best = min(safe, key=lambda m: plans[m].edge_slack)

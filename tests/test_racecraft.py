@@ -218,7 +218,8 @@ def test_a_step_whose_candidates_are_all_dropped_applies_none_of_them(oval_mincu
                                racecraft=RacecraftOptions(side_lookahead=0.0, guard_steps=1))
     first = planner.step(x0, 0.0, np.zeros(2), [slow])
     assert first.verified and planner.guarded == 0
-    planner._meets = lambda plan: False  # every candidate breaks its rows from now on
+    # Every candidate breaks its rows from now on (so none can be applied relaxed either).
+    planner._meets = planner._meets_rows = lambda plan: False
     moved = Opponent(*pred[1, :3], 18.0, prediction=pred[1:], s=15.0 + 18.0 * 0.04)
     second = planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u,
                           [moved])
@@ -341,3 +342,28 @@ def test_a_side_closes_only_if_its_room_goes_before_the_pass_would_be_done(oval_
     assert plain._closed(slow_far, target) == tight._closed(slow_far, target) == {"left"}
     assert not tight._closed(fast_near, target)
     assert plain._closed(fast_near, target) == {"left"}
+
+
+def test_a_candidate_clear_of_the_target_but_over_the_edge_goes_before_the_guard(
+        oval_mincurv):
+    """Every candidate dropped, but some meet their rows and leave the track by at most
+    relaxed_edge: the one that leaves it least is applied (counted in edge_relaxed, not
+    in guarded); with relaxed_edge 0 the guard steers."""
+    track, line = oval_mincurv
+    x0 = start_state(line, 0.0, speed=30.0)
+    pred = predict_along(line, 15.0, 0.0, 18.0, 50, 0.04)
+    slow = Opponent(*pred[0, :3], 18.0, prediction=pred, s=15.0)
+    for relaxed in (1.0, 0.0):
+        planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                                   racecraft=RacecraftOptions(side_lookahead=0.0,
+                                                              relaxed_edge=relaxed))
+        planner._meets = lambda plan: False  # as if each left the track a little
+        step = planner.step(x0, 0.0, np.zeros(2), [slow])
+        if relaxed:
+            met = [m for m, p in step.candidates.items() if planner._meets_rows(p)]
+            assert met and step.direction == min(
+                met, key=lambda m: step.candidates[m].edge_slack)
+            assert step.plan.success and planner.edge_relaxed == 1 and planner.guarded == 0
+        else:
+            assert not step.plan.success and planner.guarded == 1
+            assert planner.edge_relaxed == 0
