@@ -15,7 +15,8 @@ before it becomes a default; the notebook runs only the defaults on seed 0.
                                         [--safety] [--planner soft|racecraft]
                                         [--prediction line|driver] [--delay] [--racing]
                                         [--body-edges] [--codegen] [--reconsider 5]
-                                        [--keep-committed-sides]
+                                        [--keep-committed-sides] [--corner-time 1.5]
+                                        [--pass-margin 1] [--relaxed-edge 1]
                                         [--scenarios 2 5 9] [--workers 2]
                                         [--out batch.sqlite] [--json]
 
@@ -26,8 +27,10 @@ stopped batch resumes where it stopped (without it, in a temporary file).
 Each record also goes to standard error as it arrives (a progress log). The record's
 ``corner_track_limit_violations`` counts the steps with a corner of the car over an
 edge, ``violating_plans`` the applied plans that broke their racecraft rows or the
-track, ``guarded_steps`` the steps on which no candidate met its rows (the last plan went
-on, then the follow driver steered).
+track (an edge-relaxed step among them), ``edge_relaxed_steps`` those on which every
+candidate was dropped but one that met its rows and left the track by at most
+``--relaxed-edge`` was applied, ``guarded_steps`` the steps on which none was (the last
+plan went on, then the follow driver steered).
 """
 
 from __future__ import annotations
@@ -97,6 +100,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reconsider", type=int,
                         help="RacecraftOptions.reconsider (with --planner racecraft; 1: every "
                              "candidate solved warm every step)")
+    parser.add_argument("--corner-time", type=float,
+                        help="RacecraftOptions.corner_time [s] (with --planner racecraft; 0: "
+                             "the cornering rows off)")
+    parser.add_argument("--pass-margin", type=float,
+                        help="RacecraftOptions.pass_margin [s] (with --planner racecraft)")
+    parser.add_argument("--relaxed-edge", type=float,
+                        help="RacecraftOptions.relaxed_edge [m] (with --planner racecraft; 0: "
+                             "the guard as soon as every candidate is dropped)")
     parser.add_argument("--keep-committed-sides", action="store_true",
                         help="RacecraftOptions.keep_committed_sides (with --planner racecraft)")
     parser.add_argument("--delay", action="store_true",
@@ -123,7 +134,10 @@ def main(argv: list[str] | None = None) -> None:
                                                 ("commit_time", args.commit_time))
                   if value is not None}
     racecraft = {key: value for key, value in (("candidate_max_iter", args.candidate_max_iter),
-                                               ("reconsider", args.reconsider))
+                                               ("reconsider", args.reconsider),
+                                               ("corner_time", args.corner_time),
+                                               ("pass_margin", args.pass_margin),
+                                               ("relaxed_edge", args.relaxed_edge))
                  if value is not None}
     if args.keep_committed_sides:
         racecraft["keep_committed_sides"] = True
@@ -188,8 +202,9 @@ def _totals(label: str, rows: list[dict[str, Any]]) -> None:
           f"{sum(r['track_limit_violations'] for r in rows)} track-limit steps "
           f"({sum(r['track_limit_violations'] > 0 for r in rows)} scenarios; "
           f"{sum(r['corner_track_limit_violations'] for r in rows)} with a corner over), "
-          f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows, "
-          f"{sum(r.get('guarded_steps', 0) for r in rows)} guarded steps, "
+          f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows "
+          f"or the track ({sum(r.get('edge_relaxed_steps', 0) for r in rows)} "
+          f"edge-relaxed), {sum(r.get('guarded_steps', 0) for r in rows)} guarded steps, "
           f"{sum(r['solver_failures'] for r in rows)} failed solves, "
           f"forecast error across <= {worst:.2f} m")
 
