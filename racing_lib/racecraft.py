@@ -6,7 +6,8 @@ trajectory. Here every candidate carries the rows of :mod:`racing_lib.sides`: pa
 the left, pass on the right, or follow behind, each with the terminal safe set. Every
 control step, with a target in the vicinity (T_d, as in Algorithm 1):
 
-1. A side whose room beside the target closes within ``side_lookahead`` is no candidate
+1. A side whose room beside the target closes before the pass would be done (at today's
+   closing speed, and ``pass_margin`` after; at most ``side_lookahead``) is no candidate
    while the ego car is still behind the target (:func:`racing_lib.overtaking.closed_sides`);
    with ``keep_committed_sides``, only while it can still brake in behind it too.
 2. With a stored mode for the same target, that candidate alone is solved, warm-started
@@ -21,7 +22,10 @@ control step, with a target in the vicinity (T_d, as in Algorithm 1):
    :attr:`RacecraftPlanner.dropped`). The cheapest of the rest is applied, and the stored
    mode is kept unless another is cheaper by ``switch_margin`` (the memory of Algorithm
    1, as a hysteresis).
-4. If every candidate is dropped, none is applied. The last applied plan goes on (it
+4. If every candidate is dropped but some met their rows and left the track by at most
+   ``relaxed_edge``, the one that left it least is applied (clear of the target, a
+   little over the edge; counted in :attr:`RacecraftPlanner.edge_relaxed`).
+5. Otherwise none is applied. The last applied plan goes on (it
    met its rows and the terminal safe set) for up to ``guard_steps`` steps; then the
    follow driver of :func:`follow_trajectory` steers (it holds the car's offset inside
    the track and keeps the gap to the target, so alongside it drops back). The step

@@ -40,7 +40,8 @@ cost: above the rows' largest multiplier, a plan that meets the rows costs less 
 plan that does not (Nocedal and Wright, Numerical Optimization, Thm. 17.3). A candidate
 whose slack exceeds ``feasibility_tol`` did not meet its rows and is dropped, and so is
 one that leaves the track (a track-limit slack above that tolerance from its third stage
-on): a side too narrow for the car is no side.
+on): a side too narrow for the car is no side. Past the horizon, the terminal cornering
+rows of :mod:`racing_lib.cornering` ask that the bend ahead leaves the car on the track.
 """
 
 from __future__ import annotations
