@@ -19,6 +19,12 @@ Configurations:
   This is the **default** configuration (:data:`DEFAULT`): the full NMPC with all cost
   terms and the one-second horizon, set up for real time. The library's own default,
   ``NMPCOptions()``, stays interpreted, because compiling takes minutes per problem.
+- ``racecraft``: ``early`` driving Algorithm 1 as :class:`racing_lib.racecraft.RacecraftPlanner`
+  (the side as constraints, a follow candidate, the terminal safe set; the body kept
+  inside the edges) with the opponents forecast by their own drivers, as the passing
+  batch runs it (``overtake_batch.py --planner racecraft --prediction driver
+  --body-edges``). Its ``target_solve_ms_*`` are the steps of Algorithm 1 with the
+  opponent in view: every candidate's solve, and the guard's, in one step's time.
 - ``rti``: the real-time iteration of :mod:`racing_lib.rti` (one QP per control step,
   qrqp, with the same compiled derivatives), driven by :func:`racing_lib.rti.race`, the
   simulator's loop on RTI planners.
@@ -42,6 +48,7 @@ from racing_lib import rti
 from racing_lib.nmpc import NMPCOptions
 from racing_lib.params import av21
 from racing_lib.raceline import optimise
+from racing_lib.sides import RacecraftOptions
 from racing_lib.simulation import OpponentSpec, race
 from racing_lib.track import Track, load
 
@@ -60,12 +67,15 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "tuned": {},
     "generated": {"codegen": True},
     "early": {"codegen": True, "ipopt": EARLY_STOP},
+    "racecraft": {"codegen": True, "ipopt": EARLY_STOP, "body_edges": True},
     # Without the edge look-ahead rows: linearised, their second-order extrapolation made
     # the QPs fail (a road lap 17 % slower, 95 failed steps, 220 steps over an edge);
     # without them the lap is within 0.01 % of the full solve's.
     "rti": {"codegen": True, "edge_lookahead": 0.0},
 }
 REAL_TIME = {"rti"}  # configurations driven by the real-time iteration
+# Configurations driven by the racecraft planner, with the drivers' forecasts.
+RACECRAFT = {"racecraft"}
 DEFAULT = "early"  # the top-level solve_ms_median and solve_ms_p95 of the record
 REFERENCE = "tuned"  # the lap the others are compared with
 MISSING: dict[str, str] = {}
@@ -94,8 +104,10 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "ro
     for name in configs:
         options = NMPCOptions(max_opponents=1, **CONFIGS[name])
         drive = rti.race if name in REAL_TIME else race
+        extra = ({"racecraft": RacecraftOptions(), "prediction": "driver"}
+                 if name in RACECRAFT else {})
         log = drive(line, track, car, [OpponentSpec(gap=40.0, speed_fraction=0.85)], laps=1,
-                    options=options, max_time=max_time, progress=progress)
+                    options=options, max_time=max_time, progress=progress, **extra)
         ms = 1e3 * log.solve_s
         summary = log.summary()
         # The steps of Algorithm 1 with a target: its candidates, or its stored mode.
@@ -121,6 +133,10 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "ro
             "steps": summary["solves"],
             "planner_build_s": round(float(log.extra["planner_build_s"]), 1),
         }
+        if name in RACECRAFT:
+            results[name].update({key: summary[key] for key in (
+                "corner_track_limit_violations", "violating_plans", "dropped_candidates",
+                "guarded_steps", "edge_relaxed_steps")})
         if per_step:
             results[name]["solve_ms"] = [round(float(t), 3) for t in ms]
             results[name]["status_per_step"] = list(log.statuses)

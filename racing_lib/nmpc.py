@@ -429,19 +429,24 @@ class _Problem:
     tuned: bool = True
     build_s: float = 0.0
     library: Path | None = None  # the compiled derivatives, once generated
-    _solvers: dict[tuple[bool, bool], ca.Function] = field(default_factory=dict)
+    _solvers: dict[tuple[bool, bool, int | None], ca.Function] = field(default_factory=dict)
 
-    def solver(self, warm: bool, exact: bool = False) -> ca.Function:
+    def solver(self, warm: bool, exact: bool = False, max_iter: int | None = None
+               ) -> ca.Function:
         """IPOPT tuned for warm starts or with its own strategy for a cold start, with
-        the planner's Hessian or the exact one (each built on first use)."""
+        the planner's Hessian or the exact one, and ``max_iter`` iterations at most
+        (default None: the planner's, three times that from a cold start); each built on
+        first use."""
         exact = exact or self.hess_euler is None
-        key = (warm, exact)
+        key = (warm, exact, max_iter)
         if key not in self._solvers:
             t0 = time.perf_counter()
             options = dict(self.options)
             if not warm and self.tuned:
                 cold_iter = 3 * options["ipopt"]["max_iter"]
                 options["ipopt"] = {**options["ipopt"], **IPOPT_COLD, "max_iter": cold_iter}
+            if max_iter is not None:
+                options["ipopt"] = {**options["ipopt"], "max_iter": max_iter}
             problem: dict[str, ca.SX] | ca.Function = self.nlp
             if self.codegen and not exact:
                 if self.library is None and _compiler() is not None:
@@ -457,7 +462,7 @@ class _Problem:
                 options.update(compiled, calc_lam_p=False, no_nlp_grad=True)
             if not exact:
                 options.setdefault("hess_lag", self.hess_euler)
-                if warm:  # it converges in a few iterations or cycles: hand over early
+                if warm and max_iter is None:  # it converges in a few or cycles: hand over
                     options["ipopt"] = {**options["ipopt"], "max_iter": min(
                         options["ipopt"]["max_iter"], EULER_MAX_ITER)}
             self._solvers[key] = ca.nlpsol(f"nmpc{self.n_opponents}", "ipopt", problem,
@@ -497,6 +502,7 @@ class Planner:
         self._room_left, self._room_right = room_left, room_right
         # The outside edges' curvature along the line, for the terminal cornering rows.
         self._outside = (None if racecraft is None
+                         else share._outside if share is not None and share._outside is not None
                          else cornering.outside_curvatures(line, track))
         # Constraint rows: x0 (6), then per stage k = 0..N the path rows (left edge, right
         # edge, speed), then per step k = 0..N-1 the shooting gap (6) and the steering rate,
@@ -837,7 +843,8 @@ class Planner:
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
               opponents: list[Opponent] | None = None, alpha_cd: Any = None,
-              guess: np.ndarray | None = None, side: SideTarget | None = None) -> Plan:
+              guess: np.ndarray | None = None, side: SideTarget | None = None,
+              max_iter: int | None = None) -> Plan:
         """Plan from ``state`` whose projection on the raceline is about ``s0`` [m].
 
         Args:
@@ -849,6 +856,9 @@ class Planner:
             guess: an initial trajectory (``z`` layout) instead of the shifted last plan.
             side: the racecraft rows to meet (a planner built with ``racecraft`` and at
                 least one opponent; :mod:`racing_lib.sides`).
+            max_iter: IPOPT's iteration limit for this solve, with no exact-Hessian retry
+                (default None: the planner's limit, three times it from a cold start,
+                and the retry).
         """
         opt = self.options
         state, u_prev, opponents, alpha_cd = self._arguments(state, u_prev, opponents,
@@ -886,13 +896,14 @@ class Planner:
             n_rows = opt.horizon + 1 + _CORNER_ROWS
             lbg, ubg = np.r_[lbg, np.zeros(n_rows)], np.r_[ubg, np.full(n_rows, np.inf)]
         t0 = time.perf_counter()
-        solver = problem.solver(warm)
+        solver = problem.solver(warm, max_iter=max_iter)
         sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kwargs)
         stats = solver.stats()
         status = str(stats["return_status"])
         success = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
         retried = False
-        if not success and problem.hess_euler is not None and "Time" not in status:
+        if (not success and problem.hess_euler is not None and "Time" not in status
+                and max_iter is None):
             # Near the tyres' limit the Euler curvature can make IPOPT cycle: try once
             # more from the same start with the exact Hessian (counted in .retries and
             # in the solve time).

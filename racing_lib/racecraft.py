@@ -13,11 +13,13 @@ control step, with a target in the vicinity (T_d, as in Algorithm 1):
 2. With a stored mode for the same target, that candidate alone is solved, warm-started
    from its own previous plan; if it meets its rows (and stays on the track) it is
    applied. Every ``reconsider`` steps, or when it fails, the decision is taken afresh.
-3. Afresh, every open candidate is solved: the stored one and those that converged on
-   the step before from their own plans (with ``reconsider`` 1, every step: the
-   candidates stay warm), the others from their initial trajectories (pure pursuit
-   towards X_t + d or X_t - d, and a follower that keeps the gap), in worker processes
-   with ``OvertakingOptions.parallel``. A candidate that did not converge, broke its rows or
+3. Afresh, every open candidate is solved: first the stored one and those that
+   converged on the step before, from their own plans (with ``reconsider`` 1, every
+   step: the candidates stay warm); then the others from their initial trajectories
+   (pure pursuit towards X_t + d or X_t - d, and a follower that keeps the gap), in
+   worker processes with ``OvertakingOptions.parallel``. When a warm one already met
+   its rows, the others are alternatives: ``alternative_max_iter`` iterations at most,
+   without the exact-Hessian retry. A candidate that did not converge, broke its rows or
    left the track by more than ``feasibility_tol`` is dropped (counted in
    :attr:`RacecraftPlanner.dropped`). The cheapest of the rest is applied, and the stored
    mode is kept unless another is cheaper by ``switch_margin`` (the memory of Algorithm
@@ -41,13 +43,14 @@ With no target near, the main planner plans without rows, as in Algorithm 1.
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from racing_lib import sides
+from racing_lib import grip, sides
 from racing_lib.costs import to_frame
 from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner, SideTarget
 from racing_lib.overtaking import (
@@ -112,16 +115,27 @@ class _Outcome:
 _WORKER: dict[str, Planner] = {}
 
 
+def _alternatives_solver(planner: Planner, racecraft: RacecraftOptions) -> None:
+    """Build the cold-start solver of the alternatives (``alternative_max_iter``)."""
+    if racecraft.alternative_max_iter > 0:
+        for m in range(1, planner.options.max_opponents + 1):
+            planner._problem(m).solver(False, max_iter=racecraft.alternative_max_iter)
+
+
 def _worker_init(line: Raceline, track: Track, car: VehicleParams, options: NMPCOptions,
                  racecraft: RacecraftOptions) -> None:
     options = replace(options, max_iter=racecraft.candidate_max_iter)
-    _WORKER["planner"] = Planner(line, track, car, options, racecraft=racecraft)
+    planner = Planner(line, track, car, options, racecraft=racecraft)
+    planner.build_all()  # every solver now, not in a control step
+    _alternatives_solver(planner, racecraft)
+    _WORKER["planner"] = planner
 
 
-def _worker_solve(args: tuple[Any, ...]) -> tuple[Plan, np.ndarray | None, Any]:
+def _worker_solve(args: tuple[Any, ...], max_iter: int | None = None
+                  ) -> tuple[Plan, np.ndarray | None, Any]:
     planner = _WORKER["planner"]
     planner.reset()
-    plan = planner.solve(*args)
+    plan = planner.solve(*args, max_iter=max_iter)
     return (plan, *planner.warm_start())
 
 
@@ -173,35 +187,50 @@ class RacecraftPlanner(OvertakingPlanner):
     def _solve_modes(self, modes: tuple[str, ...], args: dict[str, tuple[Any, ...]],
                      keep: set[str]) -> dict[str, _Outcome]:
         """Solve each mode's candidate. The planners of ``keep`` continue from their own
-        warm starts (their guesses are None), in this process; the others start afresh
-        from their guesses, in the worker processes with ``OvertakingOptions.parallel``."""
+        warm starts (their guesses are None), in this process, first; the others start
+        afresh from their guesses, in the worker processes with
+        ``OvertakingOptions.parallel``, with ``alternative_max_iter`` when a kept one
+        already met its rows."""
         results: dict[str, _Outcome] = {}
-        pooled = [m for m in modes if m not in keep] if self.overtaking.parallel else []
+        for m in (m for m in modes if m in keep):
+            planner = self._candidate_planner(m)
+            plan = planner.solve(*args[m])
+            results[m] = _Outcome(plan, *planner.warm_start())
+        budget = self.racecraft.alternative_max_iter
+        max_iter = (budget if budget > 0 and any(self._meets(r.plan) for r in results.values())
+                    else None)
+        fresh = [m for m in modes if m not in keep]
         futures: dict[str, Future] = {}
-        if len(pooled) > 1:
+        if self.overtaking.parallel and len(fresh) > 1:
             if self._pool is None:
                 self._pool = ProcessPoolExecutor(
                     len(MODES), initializer=_worker_init,
                     initargs=(self.line, self.track, self.car, self.options,
                               self.racecraft))
-            futures = {m: self._pool.submit(_worker_solve, args[m]) for m in pooled}
-        for m in modes:
+            futures = {m: self._pool.submit(_worker_solve, args[m], max_iter) for m in fresh}
+        for m in fresh:
             if m in futures:
                 continue
             planner = self._candidate_planner(m)
-            if m not in keep:
-                planner.reset()
-            plan = planner.solve(*args[m])
+            planner.reset()
+            plan = planner.solve(*args[m], max_iter=max_iter)
             results[m] = _Outcome(plan, *planner.warm_start())
         for m, f in futures.items():  # each continues from its own plan next time
             results[m] = _Outcome(*f.result())
             self._candidate_planner(m).adopt(results[m].z, results[m].lam)
-        return results
+        return {m: results[m] for m in modes}
 
     def build_all(self) -> float:
-        """Build the main planner's NLPs and the candidates' (with their rows) now; the
-        seconds it took (compiled ones are cached by their source)."""
-        return self.main.build_all() + self._candidate_planner(MODES[0]).build_all()
+        """Build the main planner's NLPs and the candidates' (with their rows, and the
+        alternatives' solver) now; the seconds it took (compiled ones are cached by their
+        source)."""
+        seconds = self.main.build_all() + self._candidate_planner(MODES[0]).build_all()
+        t0 = time.perf_counter()
+        for mode in MODES:
+            self._candidate_planner(mode)
+        _alternatives_solver(self._candidate_planner(MODES[0]), self.racecraft)
+        grip.braking_share(0.0, 0.0, self.car)  # the follow driver's table, built once
+        return seconds + time.perf_counter() - t0
 
     def _record(self, direction: str) -> None:
         # A switch is a change between left and right for the same target; following in

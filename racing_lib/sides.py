@@ -113,6 +113,10 @@ class RacecraftOptions:
         candidate_max_iter: IPOPT's iteration limit for the candidates (default 30; three
             times that from a cold start): a candidate that needs more is dropped, where
             the planner's own limit would let a hopeless one run for seconds.
+        alternative_max_iter: IPOPT's iteration limit for a candidate started afresh on
+            a step on which another one already met its rows, with no exact-Hessian
+            retry (default 30; 0: as the other candidates): an alternative to a plan in
+            hand is not worth a second of solving.
 
     Example:
         >>> RacecraftOptions().side_width(1.93, 1.93)
@@ -136,6 +140,7 @@ class RacecraftOptions:
     corner_time: float = 1.5
     corner_share: float = 1.0
     candidate_max_iter: int = 30
+    alternative_max_iter: int = 30
     relaxed_edge: float = 1.0
     guard_steps: int = 5
     keep_committed_sides: bool = False
@@ -161,6 +166,9 @@ class RacecraftOptions:
         if self.candidate_max_iter < 1:
             raise ValueError(f"RacecraftOptions.candidate_max_iter must be >= 1, "
                              f"got {self.candidate_max_iter}")
+        if self.alternative_max_iter < 0:
+            raise ValueError(f"RacecraftOptions.alternative_max_iter must be >= 0, "
+                             f"got {self.alternative_max_iter}")
         if self.guard_steps < 0:
             raise ValueError(f"RacecraftOptions.guard_steps must be >= 0, got {self.guard_steps}")
         if self.reconsider < 1:

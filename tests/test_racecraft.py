@@ -367,3 +367,35 @@ def test_a_candidate_clear_of_the_target_but_over_the_edge_goes_before_the_guard
         else:
             assert not step.plan.success and planner.guarded == 1
             assert planner.edge_relaxed == 0
+
+
+def test_alternatives_to_a_candidate_that_met_its_rows_get_a_capped_solve(oval_mincurv):
+    """Afresh, the warm candidates are solved first; when one met its rows, the others
+    (from their initial trajectories) get alternative_max_iter iterations and no retry;
+    with alternative_max_iter 0 they get the candidates' own limit."""
+    track, line = oval_mincurv
+    x0 = start_state(line, 0.0, speed=30.0)
+    pred = predict_along(line, 15.0, 0.0, 18.0, 50, 0.04)
+    slow = Opponent(*pred[0, :3], 18.0, prediction=pred, s=15.0)
+    moved = Opponent(*pred[1, :3], 18.0, prediction=pred[1:], s=15.0 + 18.0 * 0.04)
+    for budget in (12, 0):
+        planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                                   racecraft=RacecraftOptions(side_lookahead=0.0, reconsider=1,
+                                                              alternative_max_iter=budget))
+        first = planner.step(x0, 0.0, np.zeros(2), [slow], ids=[3])
+        assert first.verified and planner.memory == {3: first.direction}
+        asked: dict[str, object] = {}
+        for mode in sides.MODES:
+            candidate = planner._candidate_planner(mode)
+
+            def solve(*args, _mode=mode, _solve=candidate.solve, **kwargs):
+                asked[_mode] = kwargs.get("max_iter")
+                return _solve(*args, **kwargs)
+
+            candidate.solve = solve
+        planner._fresh = set()  # only the stored mode continues warm
+        planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u, [moved],
+                     ids=[3])
+        others = set(sides.MODES) - {first.direction}
+        assert asked[first.direction] is None
+        assert {asked[m] for m in others} == {budget or None}
