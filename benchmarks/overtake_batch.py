@@ -29,8 +29,10 @@ Each record also goes to standard error as it arrives (a progress log). The reco
 edge, ``violating_plans`` the applied plans that broke their racecraft rows or the
 track (an edge-relaxed step among them), ``edge_relaxed_steps`` those on which every
 candidate was dropped but one that met its rows and left the track by at most
-``--relaxed-edge`` was applied, ``guarded_steps`` the steps on which none was (the last
-plan went on, then the follow driver steered).
+``--relaxed-edge`` was applied, ``short_follow_steps`` those on which the follow
+candidate was applied short of its rows but clear behind the target (``--no-short-follow``
+turns that off), ``guarded_steps`` the steps on which none was (the last plan went on,
+then the follow driver steered).
 """
 
 from __future__ import annotations
@@ -108,6 +110,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--relaxed-edge", type=float,
                         help="RacecraftOptions.relaxed_edge [m] (with --planner racecraft; 0: "
                              "the guard as soon as every candidate is dropped)")
+    parser.add_argument("--no-short-follow", action="store_true",
+                        help="RacecraftOptions.short_follow False: the guard instead")
     parser.add_argument("--keep-committed-sides", action="store_true",
                         help="RacecraftOptions.keep_committed_sides (with --planner racecraft)")
     parser.add_argument("--delay", action="store_true",
@@ -141,6 +145,8 @@ def main(argv: list[str] | None = None) -> None:
                  if value is not None}
     if args.keep_committed_sides:
         racecraft["keep_committed_sides"] = True
+    if args.no_short_follow:
+        racecraft["short_follow"] = False
     numbered = _specs(args, nmpc, overtaking, racecraft)
 
     def progress(record: dict[str, Any]) -> None:  # each record as it arrives: a log
@@ -204,7 +210,8 @@ def _totals(label: str, rows: list[dict[str, Any]]) -> None:
           f"{sum(r['corner_track_limit_violations'] for r in rows)} with a corner over), "
           f"{sum(r['violating_plans'] for r in rows)} plans applied breaking their rows "
           f"or the track ({sum(r.get('edge_relaxed_steps', 0) for r in rows)} "
-          f"edge-relaxed), {sum(r.get('guarded_steps', 0) for r in rows)} guarded steps, "
+          f"edge-relaxed, {sum(r.get('short_follow_steps', 0) for r in rows)} short "
+          f"follows), {sum(r.get('guarded_steps', 0) for r in rows)} guarded steps, "
           f"{sum(r['solver_failures'] for r in rows)} failed solves, "
           f"forecast error across <= {worst:.2f} m")
 

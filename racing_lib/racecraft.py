@@ -27,7 +27,11 @@ control step, with a target in the vicinity (T_d, as in Algorithm 1):
 4. If every candidate is dropped but some met their rows and left the track by at most
    ``relaxed_edge``, the one that left it least is applied (clear of the target, a
    little over the edge; counted in :attr:`RacecraftPlanner.edge_relaxed`).
-5. Otherwise none is applied. The last applied plan goes on (it
+5. Else, with ``short_follow``, the follow candidate that converged short of its rows
+   is applied if its plan keeps the car's nose behind the target's tail (counted in
+   :attr:`RacecraftPlanner.short_follows`): the L1 penalty brakes it as hard as the
+   model allows.
+6. Otherwise none is applied. The last applied plan goes on (it
    met its rows and the terminal safe set) for up to ``guard_steps`` steps; then the
    follow driver of :func:`follow_trajectory` steers (it holds the car's offset inside
    the track and keeps the gap to the target, so alongside it drops back). The step
@@ -152,7 +156,9 @@ class RacecraftPlanner(OvertakingPlanner):
 
     Counters: ``dropped`` (candidates that broke their rows or did not converge),
     ``edge_relaxed`` (steps on which every candidate was dropped but one that met its
-    rows and left the track by at most ``relaxed_edge`` was applied), ``guarded`` (steps
+    rows and left the track by at most ``relaxed_edge`` was applied), ``short_follows``
+    (steps on which the follow candidate was applied short of its rows but clear behind
+    the target, see ``short_follow``), ``guarded`` (steps
     on which none was applied), ``switches`` (changes of side for the same target).
     """
 
@@ -166,6 +172,7 @@ class RacecraftPlanner(OvertakingPlanner):
         self.dropped = 0
         self.guarded = 0
         self.edge_relaxed = 0
+        self.short_follows = 0
         self._guard_run = 0  # guarded steps in a row
         self._fresh: set[str] = set()  # candidates that converged on the last step
         self._since_decision = 0  # steps since the candidates were last all solved
@@ -399,10 +406,14 @@ class RacecraftPlanner(OvertakingPlanner):
             # Clear of the target, a little over the edge: better than the guard's driver.
             safe = ([m for m in modes if self._meets_rows(plans[m])]
                     if self.racecraft.relaxed_edge > 0 else [])
-            if not safe:
+            if safe:
+                best = min(safe, key=lambda m: plans[m].edge_slack)
+                self.edge_relaxed += 1
+            elif "follow" in plans and self._clear_behind(plans["follow"], target):
+                best = "follow"  # short of its rows, but behind the target all along
+                self.short_follows += 1
+            else:
                 return self._guard(state, s0, u_prev, target, seen[near], plans)
-            best = min(safe, key=lambda m: plans[m].edge_slack)
-            self.edge_relaxed += 1
         chosen = results[best]
         self._guard_run = 0
         self.main.adopt(chosen.z, chosen.lam)
@@ -410,6 +421,27 @@ class RacecraftPlanner(OvertakingPlanner):
         self._record(best)
         return Decision(plans[best], seen[near], best, plans, best == stored,
                         distinct=distinct)
+
+    def _clear_behind(self, plan: Plan, target: Opponent) -> bool:
+        """Whether ``plan`` (a follow candidate that converged, on the track within
+        ``relaxed_edge``, short of its rows) keeps the car's nose ``side_clearance``
+        behind the target's tail at every stage along the raceline, and still after
+        braking to the target's speed at its end (``short_follow``)."""
+        rc = self.racecraft
+        if not rc.short_follow or target.s is None or not plan.success \
+                or plan.edge_slack > rc.relaxed_edge:
+            return False
+        N, dt = self.options.horizon, self.options.dt
+        forecast = target.forecast(N, dt)
+        along = target.s + np.r_[0.0, np.cumsum(forecast[:-1, 3]) * dt]
+        s_target = np.asarray(self.line.project(forecast[:, 0], forecast[:, 1],
+                                                iterations=4, s_guess=along), dtype=float)
+        gap = (-sides.wrapped(plan.s - s_target, self.line.length)
+               - 0.5 * (self.car.length + target.length) - rc.side_clearance)
+        speed = float(np.hypot(plan.states[-1, 3], plan.states[-1, 4]))
+        closing = max(speed - float(forecast[-1, 3]), 0.0)
+        braking = closing**2 / (2 * self.main.terminal_braking(plan.states))
+        return bool(np.min(gap) >= 0.0 and gap[-1] - braking >= 0.0)
 
     def _guard(self, state: np.ndarray, s0: float, u_prev: np.ndarray, target: Opponent,
                target_index: int, plans: dict[str, Plan]) -> Decision:

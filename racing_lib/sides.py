@@ -99,6 +99,11 @@ class RacecraftOptions:
             leaves the track by least is applied still if that is at most this [m]
             (default 1; 0: never), before the guard: a plan clear of the target a little
             over the edge does less harm than the guard's driver braking in a bend.
+        short_follow: when no candidate can be applied, apply the follow candidate that
+            converged short of its rows if its plan keeps the car's nose
+            ``side_clearance`` behind the target's tail at every stage and after braking
+            to its speed (default True): its exact penalty brakes as hard as the model
+            allows, where the guard's driver brakes only with the grip the turn leaves.
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
         keep_committed_sides: no side closes for a car that can no longer brake in behind
@@ -142,6 +147,7 @@ class RacecraftOptions:
     candidate_max_iter: int = 30
     alternative_max_iter: int = 30
     relaxed_edge: float = 1.0
+    short_follow: bool = True
     guard_steps: int = 5
     keep_committed_sides: bool = False
 

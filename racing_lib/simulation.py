@@ -500,6 +500,8 @@ class RaceLog:
             "guarded_steps": int(self.extra.get("guarded_steps", 0)),
             # steps on which a candidate a little over the edge was applied instead
             "edge_relaxed_steps": int(self.extra.get("edge_relaxed_steps", 0)),
+            # steps on which the follow candidate was applied short of its rows, clear behind
+            "short_follow_steps": int(self.extra.get("short_follow_steps", 0)),
             "forecast_error": self.extra.get("forecast_error", {}),
         }
 
@@ -771,6 +773,7 @@ def race(line: Raceline, track: Track, car: VehicleParams, opponents: list[Oppon
                           "dropped_candidates": int(getattr(planner, "dropped", 0)),
                           "guarded_steps": int(getattr(planner, "guarded", 0)),
                           "edge_relaxed_steps": int(getattr(planner, "edge_relaxed", 0)),
+                          "short_follow_steps": int(getattr(planner, "short_follows", 0)),
                           **events,
                           "forecast_error": _forecast_errors(predicted, states[1:], N)})
 
@@ -902,6 +905,7 @@ def run_overtake(line: Raceline, track: Track, car: VehicleParams,
             "violating_plans": summary["violating_plans"],
             "guarded_steps": summary["guarded_steps"],
             "edge_relaxed_steps": summary["edge_relaxed_steps"],
+            "short_follow_steps": summary["short_follow_steps"],
             "forecast_error": summary["forecast_error"],
             "closest_m": float(np.min(np.hypot(*(log.states[0, :, :2] - log.states[1, :, :2]).T))),
             "log": log} | ({} if safety is None

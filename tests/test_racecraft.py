@@ -215,7 +215,8 @@ def test_a_step_whose_candidates_are_all_dropped_applies_none_of_them(oval_mincu
     pred = predict_along(line, 15.0, 0.0, 18.0, 50, 0.04)
     slow = Opponent(*pred[0, :3], 18.0, prediction=pred, s=15.0)
     planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
-                               racecraft=RacecraftOptions(side_lookahead=0.0, guard_steps=1))
+                               racecraft=RacecraftOptions(side_lookahead=0.0, guard_steps=1,
+                                                          short_follow=False))
     first = planner.step(x0, 0.0, np.zeros(2), [slow])
     assert first.verified and planner.guarded == 0
     # Every candidate breaks its rows from now on (so none can be applied relaxed either).
@@ -356,7 +357,8 @@ def test_a_candidate_clear_of_the_target_but_over_the_edge_goes_before_the_guard
     for relaxed in (1.0, 0.0):
         planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
                                    racecraft=RacecraftOptions(side_lookahead=0.0,
-                                                              relaxed_edge=relaxed))
+                                                              relaxed_edge=relaxed,
+                                                              short_follow=False))
         planner._meets = lambda plan: False  # as if each left the track a little
         step = planner.step(x0, 0.0, np.zeros(2), [slow])
         if relaxed:
@@ -399,3 +401,38 @@ def test_alternatives_to_a_candidate_that_met_its_rows_get_a_capped_solve(oval_m
         others = set(sides.MODES) - {first.direction}
         assert asked[first.direction] is None
         assert {asked[m] for m in others} == {budget or None}
+
+
+def test_a_follow_plan_short_of_its_rows_is_applied_only_if_it_stays_behind(oval_mincurv):
+    """short_follow: with no candidate applicable, the follow candidate that converged
+    short of its rows is applied if its plan keeps the nose behind the target's tail,
+    after braking to its speed too (counted in short_follows, not guarded); a plan that
+    closes into the target's tail, or short_follow False, leaves it to the guard."""
+    from racing_lib.nmpc import Plan
+
+    track, line = oval_mincurv
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    N, dt = planner.options.horizon, planner.options.dt
+
+    def plan_at(speed: float) -> Plan:  # the ego car on the line from s = 0 at `speed`
+        s = speed * dt * np.arange(N + 1)
+        states = np.zeros((N + 1, 6))
+        states[:, :2], states[:, 3] = line.position(s), speed
+        return Plan(u=np.zeros(2), states=states, inputs=np.zeros((N, 2)), s=s, success=True,
+                    status="Solved_To_Acceptable_Level", solve_s=0.0, iterations=3, cost=0.0,
+                    mode="follow", violation=1.0)
+
+    pred = predict_along(line, 20.0, 0.0, 20.0, N, dt)
+    target = Opponent(*pred[0, :3], 20.0, prediction=pred, s=20.0)
+    assert planner._clear_behind(plan_at(20.0), target)  # 15 m behind, as fast
+    assert not planner._clear_behind(plan_at(40.0), target)  # closes into its tail
+    x0 = start_state(line, 0.0, speed=30.0)
+    for short in (True, False):
+        planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                                   racecraft=RacecraftOptions(side_lookahead=0.0,
+                                                              short_follow=short))
+        planner._meets = planner._meets_rows = lambda plan: False
+        planner._clear_behind = lambda plan, target, _short=short: _short
+        step = planner.step(x0, 0.0, np.zeros(2), [target])
+        assert (step.direction == "follow" and step.plan.success) == short
+        assert (planner.short_follows, planner.guarded) == ((1, 0) if short else (0, 1))
