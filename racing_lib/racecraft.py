@@ -302,7 +302,7 @@ class RacecraftPlanner(OvertakingPlanner):
         self._last_target = target_id
         stored = self.memory.get(target_id)
         self._since_decision += 1
-        closed = self._closed(state, in_view[near])
+        closed = self._closed(state, in_view[near], s0)
         if self.racecraft.keep_committed_sides and not self._can_follow(state, s0,
                                                                         in_view[near]):
             closed = set()
@@ -358,23 +358,46 @@ class RacecraftPlanner(OvertakingPlanner):
         delta_s = float(sides.wrapped(s0 - target.s, self.line.length))
         return float(sides.terminal_row(delta_s, 0.0, speed, scalars, rc)) >= 0.0
 
-    def _closed(self, state: np.ndarray, target: Opponent) -> set[str]:
+    def _closed(self, state: np.ndarray, target: Opponent, s0: float | None = None
+                ) -> set[str]:
         """The sides of ``target`` that close while the ego car is still behind it
         (alongside, its side is kept: the rows let it drop back), before the pass would
-        be done at today's closing speed and ``pass_margin`` after (at least the horizon,
-        at most ``side_lookahead``): a squeeze after the ego car is past is no reason to
-        close."""
+        be done (:meth:`_pass_time`) and ``pass_margin`` after (at least the horizon, at
+        most ``side_lookahead``): a squeeze after the ego car is past is no reason to
+        close. ``s0``: the ego car's arc length on the raceline [m] (default: projected)."""
         rc = self.racecraft
         dx, _ = to_frame(state[0], state[1], target.x, target.y, target.phi)
         overlap = rc.overlap_length(self.car.length, target.length)
         if dx > -overlap:
             return set()
-        closing = float(np.hypot(state[3], state[4])) - target.speed
-        past = (-dx + overlap) / max(closing, 1e-3) + rc.pass_margin
+        past = self._pass_time(state, target, dx, s0) + rc.pass_margin
         horizon = self.options.horizon * self.options.dt
         lookahead = min(max(past, horizon), rc.side_lookahead)
         return closed_sides(target, self.track, self.car.width, lookahead,
                             self.options.dt, rc.side_room_margin)
+
+    def _pass_time(self, state: np.ndarray, target: Opponent, dx: float,
+                   s0: float | None) -> float:
+        """How long until the ego car, ``dx`` [m] behind ``target`` (< 0), is the overlap
+        length ahead of it [s] (inf: not within ``side_lookahead``). Each car keeps its
+        share of the raceline's speed, so both slow for the bends as the line does: into
+        a hairpin the closing speed of the braking zone is gone by the apex. Without the
+        target's arc length, at today's closing speed."""
+        rc, line, dt = self.racecraft, self.line, self.options.dt
+        overlap = rc.overlap_length(self.car.length, target.length)
+        speed = float(np.hypot(state[3], state[4]))
+        if target.s is None:
+            return (-dx + overlap) / max(speed - target.speed, 1e-3)
+        s_e = float(line.project(state[0], state[1])) if s0 is None else float(s0)
+        s_t = s_e - dx
+        share_e = speed / max(float(line.speed_at(s_e)), 1.0)
+        share_t = target.speed / max(float(line.speed_at(s_t)), 1.0)
+        for k in range(int(np.ceil(rc.side_lookahead / dt))):
+            if s_e - s_t >= overlap:
+                return k * dt
+            s_e += share_e * float(line.speed_at(s_e)) * dt
+            s_t += share_t * float(line.speed_at(s_t)) * dt
+        return float("inf")
 
     def _decide_afresh(self, state: np.ndarray, s0: float, u_prev: np.ndarray,
                        in_view: list[Opponent], seen: list[int], near: int, target_id: int,

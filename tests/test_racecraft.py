@@ -436,3 +436,25 @@ def test_a_follow_plan_short_of_its_rows_is_applied_only_if_it_stays_behind(oval
         step = planner.step(x0, 0.0, np.zeros(2), [target])
         assert (step.direction == "follow" and step.plan.success) == short
         assert (planner.short_follows, planner.guarded) == ((1, 0) if short else (0, 1))
+
+
+def test_into_a_bend_the_pass_takes_longer_than_at_todays_closing_speed(oval_mincurv):
+    """_pass_time: each car keeps its share of the raceline's speed, so where the line
+    brakes for a bend the closing speed falls with it and the pass takes longer than
+    today's closing speed says; on a stretch of constant line speed the two agree."""
+    track, line = oval_mincurv
+    s = np.arange(0.0, line.length, 5.0)
+    drop = line.speed_at(s) - line.speed_at(s + 60.0)
+    brake, flat = float(s[np.argmax(drop)]), float(s[np.argmin(np.abs(drop))])
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    overlap = OPTIONS.overlap_length(CAR.length, CAR.length)
+    for s_ego, longer in ((brake, True), (flat, False)):
+        v_line = float(line.speed_at(s_ego))
+        ego = start_state(line, s_ego, speed=0.97 * v_line)
+        target_s = s_ego + 15.0
+        v_target = 0.8 * float(line.speed_at(target_s))
+        pred = predict_along(line, target_s, 0.0, v_target, 50, 0.04)
+        target = Opponent(*pred[0, :3], v_target, prediction=pred, s=target_s)
+        today = (15.0 + overlap) / (0.97 * v_line - v_target)
+        took = planner._pass_time(ego, target, -15.0, s_ego)
+        assert (took > 1.1 * today) == longer, (s_ego, took, today)
