@@ -530,8 +530,9 @@ def _add_subcommands(sub: Any) -> None:
     p = add("bench", "print solve-time figures of each solver configuration", cmd_bench)
     p.add_argument("--configs", nargs="+", default=None,
                    help="configurations (default: all of racing_lib.bench.CONFIGS; early: "
-                        "generated, stopping at IPOPT's first acceptable iterate; rti: the "
-                        "real-time iteration, one QP per step)")
+                        "generated, stopping at IPOPT's first acceptable iterate; "
+                        "racecraft: early with the racecraft planner; rti: the real-time "
+                        "iteration, one QP per step)")
     _add_track_options(p, required=False)
     _add_number(p, MAX_TIME, f"stop each run after this many simulated seconds, "
                 f"{MIN_BENCH_TIME:g} to 3600 (default: when the lap is done)", metavar="S")

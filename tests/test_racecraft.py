@@ -390,8 +390,8 @@ def test_alternatives_to_a_candidate_that_met_its_rows_get_a_capped_solve(oval_m
         for mode in sides.MODES:
             candidate = planner._candidate_planner(mode)
 
-            def solve(*args, _mode=mode, _solve=candidate.solve, **kwargs):
-                asked[_mode] = kwargs.get("max_iter")
+            def solve(*args, _mode=mode, _solve=candidate.solve, _asked=asked, **kwargs):
+                _asked[_mode] = kwargs.get("max_iter")
                 return _solve(*args, **kwargs)
 
             candidate.solve = solve
