@@ -63,7 +63,7 @@ import casadi as ca
 import numpy as np
 
 from racing_lib import cornering, costs, sides
-from racing_lib.grip import braking_share
+from racing_lib.grip import MIN_BRAKE_SHARE, BrakingAhead, braking_share
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
@@ -295,7 +295,6 @@ _N_REF = 15  # rows of the local raceline model per stage
 CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner._arguments)
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 TERMINAL_STAGES = 5  # the last stages of a plan whose grip the terminal braking counts on
-MIN_BRAKE_SHARE = 0.15  # the least share of the braking the terminal set counts on
 _CORNER_ROWS = 2 * cornering.SAMPLES  # the terminal cornering rows (racing_lib.cornering)
 
 
@@ -504,6 +503,10 @@ class Planner:
         self._outside = (None if racecraft is None
                          else share._outside if share is not None and share._outside is not None
                          else cornering.outside_curvatures(line, track))
+        # The bends and the target's braking past the horizon, for the terminal safe set.
+        self._ahead = (share._ahead if share is not None
+                       else BrakingAhead(line, car, racecraft.braking_ahead)
+                       if racecraft is not None and racecraft.braking_ahead > 0 else None)
         # Constraint rows: x0 (6), then per stage k = 0..N the path rows (left edge, right
         # edge, speed), then per step k = 0..N-1 the shooting gap (6) and the steering rate,
         # then the room to the left and right edges extrapolated past the horizon.
@@ -818,10 +821,10 @@ class Planner:
         s_o = np.asarray(line.project(f[:, 0], f[:, 1], iterations=3, s_guess=start + along),
                          dtype=float)
         n_o = np.asarray(line.lateral_error(f[:, 0], f[:, 1], s_o), dtype=float)
+        v_target, decel = self.terminal_scalars(float(s_guess[N]), states[-TERMINAL_STAGES:],
+                                                float(s_o[N]), float(f[N, 3]))
         scalars = sides.mode_scalars(side.mode, (self.car.length, self.car.width),
-                                     (o.length, o.width), float(f[N, 3]),
-                                     self.terminal_braking(states[-TERMINAL_STAGES:]),
-                                     self.racecraft)
+                                     (o.length, o.width), v_target, decel, self.racecraft)
         return np.r_[scalars, sides.wrapped(s_guess - s_o, line.length), n_o, f[:, 3], corner]
 
     def braking(self, speed: float) -> float:
@@ -840,6 +843,35 @@ class Planner:
         if fraction is None:
             fraction = 1.0 if self.racecraft is None else self.racecraft.brake_fraction
         return fraction * self.braking(float(speeds[-1])) * max(share, MIN_BRAKE_SHARE)
+
+    def closing_distance(self, s_ego: float, states: np.ndarray, s_target: float,
+                         v_target: float) -> float:
+        """How much closer [m] the car, at arc length ``s_ego`` [m] with its last states
+        ``states`` (rows of [X, Y, phi, v_x, v_y, r]), comes to a target at ``s_target``
+        and ``v_target`` [m/s] while it brakes in behind it: d* of
+        :class:`racing_lib.grip.BrakingAhead` along the bends ahead with the target's
+        slowing (``RacecraftOptions.braking_ahead`` > 0), else straight-line braking of
+        :meth:`terminal_braking` to a target that holds its speed."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        speed = float(np.hypot(states[-1, 3], states[-1, 4]))
+        if self._ahead is None:
+            return max(speed - v_target, 0.0) ** 2 / (2.0 * self.terminal_braking(states))
+        fraction = 1.0 if self.racecraft is None else self.racecraft.brake_fraction
+        return self._ahead.closing(s_ego, speed, s_target, v_target, fraction)
+
+    def terminal_scalars(self, s_ego: float, states: np.ndarray, s_target: float,
+                         v_target: float) -> tuple[float, float]:
+        """(v_eff [m/s], a_eff [m/s^2]) of the terminal row
+        (:func:`racing_lib.sides.terminal_row`) for a plan ending at ``s_ego`` [m] with
+        last states ``states``, its target's forecast ending at ``s_target``,
+        ``v_target`` [m/s]: :meth:`racing_lib.grip.BrakingAhead.row_scalars`, or the
+        target's speed and :meth:`terminal_braking` with ``braking_ahead`` 0."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        if self._ahead is None:
+            return v_target, self.terminal_braking(states)
+        speed = float(np.hypot(states[-1, 3], states[-1, 4]))
+        fraction = 1.0 if self.racecraft is None else self.racecraft.brake_fraction
+        return self._ahead.row_scalars(s_ego, speed, s_target, v_target, fraction)
 
     def solve(self, state: Any, s0: float, u_prev: Any = (0.0, 0.0),
               opponents: list[Opponent] | None = None, alpha_cd: Any = None,

@@ -56,7 +56,7 @@ import numpy as np
 
 from racing_lib import grip, sides
 from racing_lib.costs import to_frame
-from racing_lib.nmpc import NMPCOptions, Opponent, Plan, Planner, SideTarget
+from racing_lib.nmpc import TERMINAL_STAGES, NMPCOptions, Opponent, Plan, Planner, SideTarget
 from racing_lib.overtaking import (
     Decision,
     OvertakingOptions,
@@ -324,12 +324,11 @@ class RacecraftPlanner(OvertakingPlanner):
 
     def _engaged(self, state: np.ndarray, s0: float, in_view: list[Opponent]) -> int | None:
         """The nearest opponent ahead that the car reaches within ``engage_time`` even if it
-        braked to that opponent's speed (straight-line braking, ``brake_fraction`` of it):
-        its rows start now, while the car can still brake in behind it, not when its plan
-        comes within T_d of it (a car closing fast would be in the bend by then)."""
+        braked in behind it (:meth:`~racing_lib.nmpc.Planner.closing_distance`): its rows
+        start now, while the car can still brake in behind it, not when its plan comes
+        within T_d of it (a car closing fast would be in the bend by then)."""
         rc = self.racecraft
         speed = float(np.hypot(state[3], state[4]))
-        decel = rc.brake_fraction * self.main.braking(speed)
         best, best_gap = None, np.inf
         for i, o in enumerate(in_view):
             if o.s is None:
@@ -339,7 +338,7 @@ class RacecraftPlanner(OvertakingPlanner):
             if gap <= 0 or closing <= 0:
                 continue
             free = (gap - rc.overlap_length(self.car.length, o.length) - rc.follow_gap
-                    - closing**2 / (2 * decel))
+                    - self.main.closing_distance(s0, state, float(o.s), o.speed))
             if free < rc.engage_time * closing and gap < best_gap:
                 best, best_gap = i, gap
         return best
@@ -351,12 +350,12 @@ class RacecraftPlanner(OvertakingPlanner):
         if target.s is None:
             return True
         rc = self.racecraft
-        speed = float(np.hypot(state[3], state[4]))
-        decel = self.main.terminal_braking(state, rc.brake_fraction)
         scalars = sides.mode_scalars("follow", (self.car.length, self.car.width),
-                                     (target.length, target.width), target.speed, decel, rc)
+                                     (target.length, target.width), target.speed, 1.0, rc)
         delta_s = float(sides.wrapped(s0 - target.s, self.line.length))
-        return float(sides.terminal_row(delta_s, 0.0, speed, scalars, rc)) >= 0.0
+        braked = delta_s + self.main.closing_distance(s0, state, float(target.s),
+                                                      target.speed)
+        return float(sides.row(braked, 0.0, 0.0, scalars, rc)) >= 0.0
 
     def _closed(self, state: np.ndarray, target: Opponent, s0: float | None = None
                 ) -> set[str]:
@@ -461,9 +460,8 @@ class RacecraftPlanner(OvertakingPlanner):
                                                 iterations=4, s_guess=along), dtype=float)
         gap = (-sides.wrapped(plan.s - s_target, self.line.length)
                - 0.5 * (self.car.length + target.length) - rc.side_clearance)
-        speed = float(np.hypot(plan.states[-1, 3], plan.states[-1, 4]))
-        closing = max(speed - float(forecast[-1, 3]), 0.0)
-        braking = closing**2 / (2 * self.main.terminal_braking(plan.states))
+        braking = self.main.closing_distance(float(plan.s[-1]), plan.states[-TERMINAL_STAGES:],
+                                             float(s_target[-1]), float(forecast[-1, 3]))
         return bool(np.min(gap) >= 0.0 and gap[-1] - braking >= 0.0)
 
     def _guard(self, state: np.ndarray, s0: float, u_prev: np.ndarray, target: Opponent,

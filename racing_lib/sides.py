@@ -30,10 +30,15 @@ The terminal safe set asks the same of the plan's last state after a brake to th
 target's speed: with closing speed c_N = max(v_e,N - v_o,N, 0) and the car's braking
 deceleration a_b, the ego car closes d_b = c_N^2 / (2 a_b) more, and the row of its mode
 must hold at Delta s_N + d_b too (a car beside the target is safe where it is; a car
-behind it in its lane must be able to stay behind). a_b is ``brake_fraction`` of the
-braking that the friction ellipse leaves at the plan's end: in a bend taken near the
-tyres' lateral limit little is left (:func:`racing_lib.grip.braking_share`), so a car
-may close in on its target there only as fast as it can still drop back.
+behind it in its lane must be able to stay behind). A brake at the plan's end alone is
+not enough: past the horizon the bend takes grip from the brakes
+(:func:`racing_lib.grip.braking_share`) and the target slows for it, so a set met on one
+step could be out of reach on the next. d_b is therefore the distance
+:class:`racing_lib.grip.BrakingAhead` closes along the bends ahead (with
+``brake_fraction`` of the grip left, the target slowing with the line), written in the
+form above with an effective v_o and a_b fitted at the warm start's last speed and
+``spread`` above it (``braking_ahead`` 0: the target's last speed, and a_b the braking
+the friction ellipse leaves at the plan's end).
 
 Every row has a slack sigma_k >= 0 with the exact (L1) penalty ``penalty`` sigma_k in the
 cost: above the rows' largest multiplier, a plan that meets the rows costs less than any
@@ -80,6 +85,10 @@ class RacecraftOptions:
             (default 2).
         brake_fraction: the share of the braking left by the friction ellipse at the
             plan's end that the terminal set counts on [-] (default 0.8).
+        braking_ahead: how long past the plan's end the terminal set follows the brake
+            in behind the target along the raceline's bends, the target slowing with its
+            share of the line's speed (:class:`racing_lib.grip.BrakingAhead`) [s]
+            (default 5; 0: the plan's last braking, the target holding its speed).
         penalty: weight of the L1 slack of every row, per metre (default 1e4).
         feasibility_tol: a candidate whose largest slack exceeds this did not meet its
             rows [m] (default 0.02).
@@ -134,6 +143,7 @@ class RacecraftOptions:
     follow_time_gap: float = 0.2
     follow_gap: float = 2.0
     brake_fraction: float = 0.8
+    braking_ahead: float = 5.0
     penalty: float = 1e4
     feasibility_tol: float = 0.02
     reconsider: int = 5
@@ -154,7 +164,7 @@ class RacecraftOptions:
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",
                      "side_lookahead", "side_room_margin", "engage_time", "corner_time",
-                     "pass_margin", "relaxed_edge"):
+                     "pass_margin", "relaxed_edge", "braking_ahead"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RacecraftOptions.{name} must be >= 0, "
                                  f"got {getattr(self, name)}")

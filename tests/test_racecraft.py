@@ -116,7 +116,8 @@ def test_each_candidate_meets_its_rows_on_its_own_side(oval_mincurv):
                                 SIZE, SIZE, OPTIONS)
         assert rows[1:].min() > -0.05, mode
         ends[mode] = n_e[-1] - n_o[-1]
-    assert ends["left"] > 2.0 and ends["right"] < -1.0
+    # 8 m behind the target at its end, the right plan need not be a car's width across.
+    assert ends["left"] > 2.0 and ends["right"] < -0.5
 
 
 def test_the_racecraft_planner_stores_its_mode_and_reuses_it(oval_mincurv):
