@@ -52,6 +52,7 @@ SAMPLES = 6
 """J: stretches of the look past the horizon, each with its own curvature."""
 POINTS_PER_SAMPLE = 4  # curvature read at this many points per stretch, the largest kept
 N_PARAMETERS = 2 * SAMPLES + 2  # kappa_j of the right edge, of the left edge, a_0, a_1
+N_ROWS = 2 * SAMPLES  # the rows: J for each outside edge
 
 
 def outside_curvatures(line: Raceline, track: Track) -> np.ndarray:

@@ -295,7 +295,6 @@ _N_REF = 15  # rows of the local raceline model per stage
 CREEP_SPEED = 1e-3  # m/s, the speed a car at rest is planned from (see Planner._arguments)
 SLIDE_DECAY = 0.5  # m/s per stage by which a slide beyond max_lateral_speed must shrink
 TERMINAL_STAGES = 5  # the last stages of a plan whose grip the terminal braking counts on
-_CORNER_ROWS = 2 * cornering.SAMPLES  # the terminal cornering rows (racing_lib.cornering)
 
 
 def _fit(v: np.ndarray, n: int) -> np.ndarray:
@@ -499,14 +498,9 @@ class Planner:
         N = opt.horizon
         room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
-        # The outside edges' curvature along the line, for the terminal cornering rows.
-        self._outside = (None if racecraft is None
-                         else share._outside if share is not None and share._outside is not None
-                         else cornering.outside_curvatures(line, track))
-        # The bends and the target's braking past the horizon, for the terminal safe set.
-        self._ahead = (share._ahead if share is not None
-                       else BrakingAhead(line, car, racecraft.braking_ahead)
-                       if racecraft is not None and racecraft.braking_ahead > 0 else None)
+        # The outside edges' curvature along the line, for the terminal cornering rows,
+        # and the bends and the target's braking past the horizon, for the terminal set.
+        self._outside, self._ahead = self._racecraft_tables(share)
         # Constraint rows: x0 (6), then per stage k = 0..N the path rows (left edge, right
         # edge, speed), then per step k = 0..N-1 the shooting gap (6) and the steering rate,
         # then the room to the left and right edges extrapolated past the horizon.
@@ -791,6 +785,20 @@ class Planner:
         s[0] = s0
         return s
 
+    def _racecraft_tables(self, share: Planner | None
+                          ) -> tuple[np.ndarray | None, BrakingAhead | None]:
+        """The outside edges' curvature (:func:`racing_lib.cornering.outside_curvatures`)
+        and the braking past the horizon (:class:`racing_lib.grip.BrakingAhead`), those of
+        ``share`` when it has them; None without racecraft rows."""
+        rc = self.racecraft
+        if rc is None:
+            return None, None
+        if share is not None and share._outside is not None:
+            return share._outside, share._ahead
+        ahead = (BrakingAhead(self.line, self.car, rc.braking_ahead)
+                 if rc.braking_ahead > 0 else None)
+        return cornering.outside_curvatures(self.line, self.track), ahead
+
     def _has_rows(self, n_opponents: int) -> bool:
         """Whether the NLP for ``n_opponents`` carries the racecraft rows."""
         return self.racecraft is not None and n_opponents >= 1
@@ -901,7 +909,7 @@ class Planner:
                              "and at least one opponent")
         problem = self._problem(len(opponents))
         n_z = self._n_x + self._n_u + (3 if rows else 2) * (opt.horizon + 1)
-        n_g = self.lbg.size + (opt.horizon + 1 + _CORNER_ROWS if rows else 0)
+        n_g = self.lbg.size + (opt.horizon + 1 + cornering.N_ROWS if rows else 0)
         if guess is not None:
             z0 = np.asarray(guess, dtype=float)
         elif self._z_prev is not None:
@@ -925,7 +933,7 @@ class Planner:
         if rows:
             lbx, ubx = np.r_[lbx, np.zeros(opt.horizon + 1)], np.r_[ubx, np.full(
                 opt.horizon + 1, np.inf)]
-            n_rows = opt.horizon + 1 + _CORNER_ROWS
+            n_rows = opt.horizon + 1 + cornering.N_ROWS
             lbg, ubg = np.r_[lbg, np.zeros(n_rows)], np.r_[ubg, np.full(n_rows, np.inf)]
         t0 = time.perf_counter()
         solver = problem.solver(warm, max_iter=max_iter)
@@ -1102,7 +1110,7 @@ class Planner:
         # move on; the others stay.
         rest = lam[N_STATES + n_path + n_shooting:]
         if rest.size > 2:
-            fixed = 2 + _CORNER_ROWS
+            fixed = 2 + cornering.N_ROWS
             rest = np.r_[rest[:fixed], _shift_rows(rest[fixed:-1, None]).ravel(), rest[-1:]]
         return np.r_[lam[:N_STATES], path.ravel(), shooting.ravel(), rest]
 

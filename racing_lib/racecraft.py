@@ -248,15 +248,12 @@ class RacecraftPlanner(OvertakingPlanner):
             self.switches += 1
         self._last_direction = direction
 
-    def _meets(self, plan: Plan) -> bool:
+    def _meets(self, plan: Plan, edge: float | None = None) -> bool:
+        """Converged, meets its racecraft rows, and leaves the track by at most ``edge``
+        [m] (default ``feasibility_tol``; the edge-relaxed choice: ``relaxed_edge``)."""
         tol = self.racecraft.feasibility_tol
-        return plan.success and plan.violation <= tol and plan.edge_slack <= tol
-
-    def _meets_rows(self, plan: Plan) -> bool:
-        """Meets its racecraft rows, and leaves the track by at most ``relaxed_edge``."""
-        rc = self.racecraft
-        return (plan.success and plan.violation <= rc.feasibility_tol
-                and plan.edge_slack <= rc.relaxed_edge)
+        return plan.success and plan.violation <= tol and plan.edge_slack <= (
+            tol if edge is None else edge)
 
     def _guess(self, mode: str, state: np.ndarray, u_prev: np.ndarray, target: Opponent,
                s0: float) -> np.ndarray:
@@ -426,7 +423,7 @@ class RacecraftPlanner(OvertakingPlanner):
                 best = stored
         else:
             # Clear of the target, a little over the edge: better than the guard's driver.
-            safe = ([m for m in modes if self._meets_rows(plans[m])]
+            safe = ([m for m in modes if self._meets(plans[m], self.racecraft.relaxed_edge)]
                     if self.racecraft.relaxed_edge > 0 else [])
             if safe:
                 best = min(safe, key=lambda m: plans[m].edge_slack)

@@ -221,7 +221,7 @@ def test_a_step_whose_candidates_are_all_dropped_applies_none_of_them(oval_mincu
     first = planner.step(x0, 0.0, np.zeros(2), [slow])
     assert first.verified and planner.guarded == 0
     # Every candidate breaks its rows from now on (so none can be applied relaxed either).
-    planner._meets = planner._meets_rows = lambda plan: False
+    planner._meets = lambda plan, edge=None: False
     moved = Opponent(*pred[1, :3], 18.0, prediction=pred[1:], s=15.0 + 18.0 * 0.04)
     second = planner.step(first.plan.states[1], float(first.plan.s[1]), first.plan.u,
                           [moved])
@@ -360,10 +360,13 @@ def test_a_candidate_clear_of_the_target_but_over_the_edge_goes_before_the_guard
                                    racecraft=RacecraftOptions(side_lookahead=0.0,
                                                               relaxed_edge=relaxed,
                                                               short_follow=False))
-        planner._meets = lambda plan: False  # as if each left the track a little
+        strict = RacecraftPlanner._meets.__get__(planner)
+        # As if each left the track a little: only the relaxed check can pass.
+        planner._meets = lambda plan, edge=None, _strict=strict: (
+            edge is not None and _strict(plan, edge))
         step = planner.step(x0, 0.0, np.zeros(2), [slow])
         if relaxed:
-            met = [m for m, p in step.candidates.items() if planner._meets_rows(p)]
+            met = [m for m, p in step.candidates.items() if strict(p, relaxed)]
             assert met and step.direction == min(
                 met, key=lambda m: step.candidates[m].edge_slack)
             assert step.plan.success and planner.edge_relaxed == 1 and planner.guarded == 0
@@ -432,7 +435,7 @@ def test_a_follow_plan_short_of_its_rows_is_applied_only_if_it_stays_behind(oval
         planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
                                    racecraft=RacecraftOptions(side_lookahead=0.0,
                                                               short_follow=short))
-        planner._meets = planner._meets_rows = lambda plan: False
+        planner._meets = lambda plan, edge=None: False
         planner._clear_behind = lambda plan, target, _short=short: _short
         step = planner.step(x0, 0.0, np.zeros(2), [target])
         assert (step.direction == "follow" and step.plan.success) == short
