@@ -81,9 +81,66 @@ REFERENCE = "tuned"  # the lap the others are compared with
 MISSING: dict[str, str] = {}
 
 
+def _run_config(name: str, line: Any, track: Track, car: Any, max_time: float | None,
+                progress: bool, per_step: bool) -> dict[str, Any]:
+    """One closed-loop run of configuration ``name``: its record (see :func:`run`)."""
+    options = NMPCOptions(max_opponents=1, **CONFIGS[name])
+    drive = rti.race if name in REAL_TIME else race
+    extra = ({"racecraft": RacecraftOptions(), "prediction": "driver"}
+             if name in RACECRAFT else {})
+    log = drive(line, track, car, [OpponentSpec(gap=40.0, speed_fraction=0.85)], laps=1,
+                options=options, max_time=max_time, progress=progress, **extra)
+    ms = 1e3 * log.solve_s
+    summary = log.summary()
+    # The steps of Algorithm 1 with a target: its candidates, or its stored mode.
+    target = ms[np.array(log.directions) != "straight"]
+    result = {
+        "solve_ms_median": round(float(np.median(ms)), 2),
+        "solve_ms_p95": round(float(np.percentile(ms, 95)), 2),
+        "solve_ms_max": round(float(ms.max()), 2),
+        "target_steps": int(target.size),
+        "target_solve_ms_median": (round(float(np.median(target)), 2) if target.size
+                                   else None),
+        "target_solve_ms_p95": (round(float(np.percentile(target, 95)), 2) if target.size
+                                else None),
+        "statuses": dict(collections.Counter(log.statuses)),
+        "solver_failures": summary["solver_failures"],
+        "solver_retries": summary["solver_retries"],
+        "lap_time_s": summary["lap_times_s"][0][0] if summary["lap_times_s"][0] else None,
+        "distance_m": round(float(np.sum(np.hypot(*np.diff(log.states[0, :, :2],
+                                                            axis=0).T))), 1),
+        "collisions": summary["collisions"],
+        "track_limit_violations": summary["track_limit_violations"],
+        "overtakes": summary["overtakes"],
+        "steps": summary["solves"],
+        "planner_build_s": round(float(log.extra["planner_build_s"]), 1),
+    }
+    if name in RACECRAFT:
+        result.update({key: summary[key] for key in (
+            "corner_track_limit_violations", "violating_plans", "dropped_candidates",
+            "guarded_steps", "edge_relaxed_steps", "short_follow_steps")})
+    if per_step:
+        result["solve_ms"] = [round(float(t), 3) for t in ms]
+        result["status_per_step"] = list(log.statuses)
+    return result
+
+
+def _merge_repeats(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The first run's record with the solve-time figures the median over ``runs``,
+    each run's in ``repeats``."""
+    keys = ("solve_ms_median", "solve_ms_p95", "solve_ms_max", "target_solve_ms_median",
+            "target_solve_ms_p95")
+    merged = dict(runs[0])
+    for key in keys:
+        values = [r[key] for r in runs if r[key] is not None]
+        merged[key] = round(float(np.median(values)), 2) if values else None
+    merged["repeats"] = [{key: r[key] for key in keys} for r in runs]
+    return merged
+
+
 def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "road",
         max_time: float | None = None, progress: bool = False,
-        per_step: bool = False) -> dict[str, Any]:
+        per_step: bool = False, repeat: int = 1) -> dict[str, Any]:
     """Run each configuration on the scenario; the ``racing-lib bench`` record.
 
     Args:
@@ -92,54 +149,27 @@ def run(configs: tuple[str, ...] = tuple(CONFIGS), track_name: str | Track = "ro
         max_time: simulated time limit [s] (None: until the lap is done).
         progress: show a progress bar per configuration.
         per_step: also record every step's solve time [ms] and status, in order
-            (``solve_ms``, ``status_per_step``), e.g. for a histogram.
+            (``solve_ms``, ``status_per_step``), e.g. for a histogram (of the first run).
+        repeat: runs of every configuration, taken in turn (all configurations once,
+            then again), default 1; with more, each solve-time figure is the median
+            over the runs and ``repeats`` has every run's: the machine's noise between
+            runs is of the order of the p95 goal's margin.
     """
     unknown = [c for c in configs if c not in CONFIGS]
     if unknown:
         raise ValueError(f"unknown configuration(s) {unknown}; known: {list(CONFIGS)}")
+    if repeat < 1:
+        raise ValueError(f"repeat must be at least 1, got {repeat}")
     car = av21()
     track = track_name if isinstance(track_name, Track) else load(track_name)
     line = optimise(track, car)
-    results: dict[str, Any] = {}
-    for name in configs:
-        options = NMPCOptions(max_opponents=1, **CONFIGS[name])
-        drive = rti.race if name in REAL_TIME else race
-        extra = ({"racecraft": RacecraftOptions(), "prediction": "driver"}
-                 if name in RACECRAFT else {})
-        log = drive(line, track, car, [OpponentSpec(gap=40.0, speed_fraction=0.85)], laps=1,
-                    options=options, max_time=max_time, progress=progress, **extra)
-        ms = 1e3 * log.solve_s
-        summary = log.summary()
-        # The steps of Algorithm 1 with a target: its candidates, or its stored mode.
-        target = ms[np.array(log.directions) != "straight"]
-        results[name] = {
-            "solve_ms_median": round(float(np.median(ms)), 2),
-            "solve_ms_p95": round(float(np.percentile(ms, 95)), 2),
-            "solve_ms_max": round(float(ms.max()), 2),
-            "target_steps": int(target.size),
-            "target_solve_ms_median": (round(float(np.median(target)), 2) if target.size
-                                       else None),
-            "target_solve_ms_p95": (round(float(np.percentile(target, 95)), 2) if target.size
-                                    else None),
-            "statuses": dict(collections.Counter(log.statuses)),
-            "solver_failures": summary["solver_failures"],
-            "solver_retries": summary["solver_retries"],
-            "lap_time_s": summary["lap_times_s"][0][0] if summary["lap_times_s"][0] else None,
-            "distance_m": round(float(np.sum(np.hypot(*np.diff(log.states[0, :, :2],
-                                                                axis=0).T))), 1),
-            "collisions": summary["collisions"],
-            "track_limit_violations": summary["track_limit_violations"],
-            "overtakes": summary["overtakes"],
-            "steps": summary["solves"],
-            "planner_build_s": round(float(log.extra["planner_build_s"]), 1),
-        }
-        if name in RACECRAFT:
-            results[name].update({key: summary[key] for key in (
-                "corner_track_limit_violations", "violating_plans", "dropped_candidates",
-                "guarded_steps", "edge_relaxed_steps")})
-        if per_step:
-            results[name]["solve_ms"] = [round(float(t), 3) for t in ms]
-            results[name]["status_per_step"] = list(log.statuses)
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in configs}
+    for k in range(repeat):
+        for name in configs:
+            runs[name].append(_run_config(name, line, track, car, max_time, progress,
+                                          per_step and k == 0))
+    results = {name: runs[name][0] if repeat == 1 else _merge_repeats(runs[name])
+               for name in configs}
     record: dict[str, Any] = {"track": track.name, "scenario": "one lap, one opponent at "
                               "85 % of the raceline speed starting 40 m ahead",
                               "configurations": results, "missing": MISSING}

@@ -4,16 +4,13 @@ Every subcommand takes ``--json`` to print one JSON object on stdout. Progress g
 stderr. Exit status:
 
 - 0: done.
-- 2: bad input: an option that is not a finite ASCII number in its range, a track that
-  cannot be read or is too large (``--max-track-km``, ``--max-track-points``), an output
-  path or cache folder that cannot be written, a race whose cars do not fit on the track.
-  One line on stderr names the input, and it comes before any long work (the checks of
-  every command run before its first solve).
-- 1: an internal failure (a solve that failed, a bug): one line naming the step, e.g.
+- 2: bad input (a number out of its range, a track that cannot be read or is too large,
+  an output or cache folder that cannot be written, cars that do not fit on the track):
+  one line on stderr names it, before any long work (each command checks before solving).
+- 1: an internal failure (a failed solve, a bug): one line naming the step, e.g.
   ``racing-lib race: raceline: internal error: RacelineError: ...``.
 
-Never a traceback, unless ``--debug`` is given before the subcommand: then the error is
-raised again for Python to print.
+Never a traceback, unless ``--debug`` comes before the subcommand (Python prints it).
 """
 
 from __future__ import annotations
@@ -36,13 +33,10 @@ from racing_lib.params import BRAKING_MODELS
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 STARTS = ("raceline", "offset", "slow", "angle")  # racing_lib.simulation.STARTS
 
-# Subcommands that report their progress on stderr by default.
-PROGRESS = {"raceline", "lap", "race", "bench", "sweep"}
-
+PROGRESS = {"raceline", "lap", "race", "bench", "sweep"}  # progress on stderr by default
 # The library's size limits of a track (racing_lib.track.MAX_LENGTH_KM, MAX_POINTS),
 # repeated for the help text so that `racing-lib --help` does not import numpy.
 DEFAULT_MAX_TRACK_KM, DEFAULT_MAX_TRACK_POINTS = 30.0, 100_000
-
 # bench --max-time: one control step (0.04 s) is the least that runs at all; under 25
 # steps (1 s) the median and p95 of the solve times are not worth printing.
 MIN_BENCH_TIME = 1.0
@@ -170,6 +164,7 @@ SLIDE_WEIGHT = Number("--slide-weight", whole=False, lo=0.0, hi=100.0, unit=" s/
                       field="RacelineOptions.slide_weight")
 OPPONENT_SPEED = Number("--opponent-speed", whole=False, lo=0.0, hi=1.2, lo_open=True)
 MAX_TIME = Number("--max-time", whole=False, lo=MIN_BENCH_TIME, hi=3600.0, unit=" s")
+REPEAT = Number("--repeat", whole=True, lo=1, hi=20)
 MAX_TRACK_KM = Number("--max-track-km", whole=False, lo=0.0, hi=1000.0, unit=" km",
                       lo_open=True)
 MAX_TRACK_POINTS = Number("--max-track-points", whole=True, lo=4, hi=10_000_000)
@@ -427,7 +422,7 @@ def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     track = _load_track(args)
     _check_width(track, av21())
     with _step("bench"):
-        return run(configs, track, args.max_time, progress=True)
+        return run(configs, track, args.max_time, progress=True, repeat=args.repeat or 1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -536,6 +531,8 @@ def _add_subcommands(sub: Any) -> None:
     _add_track_options(p, required=False)
     _add_number(p, MAX_TIME, f"stop each run after this many simulated seconds, "
                 f"{MIN_BENCH_TIME:g} to 3600 (default: when the lap is done)", metavar="S")
+    _add_number(p, REPEAT, "runs of each configuration, in turn, 1 to 20; the figures are "
+                "their median, each run's under 'repeats' (default 1)", metavar="N")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from racing_lib.cli import main
@@ -168,3 +169,19 @@ def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, mo
     assert tuned["steps"] == 25 and sum(tuned["statuses"].values()) == 25
     assert result["missing"] == {}  # the real-time iteration is built (issue 6)
     assert result["speedup_vs_paper"]["paper"] == 1.0
+
+
+def test_bench_repeat_reports_the_median_of_its_runs(capsys, tmp_path, monkeypatch):
+    from shapes import oval
+
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    track_csv = tmp_path / "oval.csv"
+    oval().to_csv(track_csv)
+    status, out, err = run(capsys, "bench", "--track", str(track_csv), "--configs", "tuned",
+                           "--max-time", "1.0", "--repeat", "3", "--json")
+    assert status == 0, err
+    tuned = json.loads(out)["configurations"]["tuned"]
+    runs = [r["solve_ms_p95"] for r in tuned["repeats"]]
+    assert len(runs) == 3 and tuned["solve_ms_p95"] == round(float(np.median(runs)), 2)
+    status, _, err = run(capsys, "bench", "--configs", "tuned", "--repeat", "0")
+    assert status == 2 and "--repeat" in err
