@@ -26,6 +26,7 @@ WORKERS = Number("--workers", whole=True, lo=1, hi=1024)
 LAPS = Number("--laps", whole=True, lo=1, hi=100)
 OPPONENTS = Number("--opponents", whole=True, lo=1, hi=5)
 _RANGE = re.compile(r"([0-9]+)-([0-9]+)")
+_WHOLE = re.compile(r"[+-]?[0-9]+")
 MAX_SEEDS = 100_000
 # racing_lib.sweep.KINDS, repeated so that `racing-lib --help` does not import numpy
 KINDS = ("passing", "slipstream", "race", "racing")
@@ -91,6 +92,10 @@ def add_parser(p: argparse.ArgumentParser) -> None:
     _add_number(p, OPPONENTS, "opponents of a race, 1 to 5 (default 3)", metavar="M")
     p.add_argument("--retry-errors", action="store_true",
                    help="run again the scenarios stored with an error")
+    p.add_argument("--racecraft", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="settings of the racecraft planner, fields of "
+                        "racing_lib.sides.RacecraftOptions (e.g. brake_fraction=0.9 "
+                        "short_follow=false)")
     for flag, text in (("--codegen", "the NMPC's derivatives in compiled C (cached)"),
                        ("--body-edges", "keep the body, not only the centre, inside the "
                                         "edges"),
@@ -99,6 +104,40 @@ def add_parser(p: argparse.ArgumentParser) -> None:
                        ("--no-drafting", "no tow for any car (alpha_cd = 1)"),
                        ("--no-drafting-cost", "no drafting term C_dt in the NMPC")):
         p.add_argument(flag, action="store_true", help=text)
+
+
+def read_settings(tokens: list[str], flag: str) -> dict[str, Any]:
+    """``NAME=VALUE`` tokens as a dict: true/false, whole numbers and finite numbers.
+
+    Example:
+        >>> read_settings(["brake_fraction=0.9", "short_follow=false"], "--racecraft")
+        {'brake_fraction': 0.9, 'short_follow': False}
+    """
+    settings: dict[str, Any] = {}
+    for token in tokens:
+        name, sep, text = token.partition("=")
+        if not sep or not name.isidentifier():
+            raise CliError(f"{flag}: {token!r} is not NAME=VALUE")
+        if text.lower() in ("true", "false"):
+            settings[name] = text.lower() == "true"
+        else:
+            value = Number(f"{flag} {name}", whole=False, lo=-1e12, hi=1e12).read(text)
+            settings[name] = int(value) if _WHOLE.fullmatch(text) else value
+    return settings
+
+
+def _racecraft(args: argparse.Namespace) -> dict[str, Any]:
+    """The checked ``--racecraft`` settings (only with ``--planner racecraft``)."""
+    settings = read_settings(args.racecraft, "--racecraft")
+    if settings and args.planner != "racecraft":
+        raise CliError("--racecraft: give --planner racecraft too")
+    from racing_lib.sides import RacecraftOptions
+
+    try:
+        RacecraftOptions(**settings)
+    except (TypeError, ValueError) as error:
+        raise CliError(f"--racecraft: {error}") from None
+    return settings
 
 
 def _specs(args: argparse.Namespace) -> list[Any]:
@@ -115,7 +154,8 @@ def _specs(args: argparse.Namespace) -> list[Any]:
                                 "prediction": args.prediction, "safety": args.safety,
                                 "delay": args.delay, "nmpc": nmpc,
                                 "drafting": not args.no_drafting,
-                                "drafting_cost": not args.no_drafting_cost}
+                                "drafting_cost": not args.no_drafting_cost,
+                                "racecraft": _racecraft(args)}
     for name in ("max_time", "laps", "opponents"):
         if getattr(args, name) is not None:
             settings[name] = getattr(args, name)

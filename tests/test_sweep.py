@@ -4,6 +4,7 @@ that store every record, survive a killed worker and compute nothing twice."""
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -15,7 +16,7 @@ import pytest
 
 from racing_lib import sweep
 from racing_lib.sweep import ScenarioSpec, SweepError, totals, upper_bound
-from racing_lib.sweep_cli import KINDS, read_seeds
+from racing_lib.sweep_cli import KINDS, read_seeds, read_settings
 from racing_lib.sweep_store import ResultStore, StoreError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,6 +90,30 @@ def test_the_cli_kinds_are_the_library_kinds_and_seeds_read_as_written():
     assert read_seeds(["0-3", "7,9", "2"]) == [0, 1, 2, 3, 7, 9]
     with pytest.raises(ValueError, match="not a range"):
         read_seeds(["5-2"])
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--racecraft", "brake_fraction=2"], "--racecraft: RacecraftOptions.brake_fraction must "
+                                          "be in (0, 1], got 2"),
+    (["--racecraft", "brake_fractoin=0.9"], "--racecraft: .*brake_fractoin"),
+    (["--racecraft", "brake_fraction"], "--racecraft: 'brake_fraction' is not NAME=VALUE"),
+    (["--planner", "soft", "--racecraft", "short_follow=false"],
+     "--racecraft: give --planner racecraft too"),
+])
+def test_bad_racecraft_settings_get_one_line_before_any_work(tmp_path, capsys, extra, message):
+    from racing_lib.cli import main
+
+    args = ["sweep", "--out", str(tmp_path / "s.sqlite"), "--planner", "racecraft", *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert re.search(message.replace("(", r"\(").replace("]", r"\]"), err), err
+    assert err.count("\n") == 1 and not (tmp_path / "s.sqlite").exists()
+
+
+def test_racecraft_settings_read_as_written():
+    assert read_settings(["brake_fraction=0.9", "guard_steps=3", "short_follow=False"],
+                         "--racecraft") == {"brake_fraction": 0.9, "guard_steps": 3,
+                                            "short_follow": False}
 
 
 def test_the_upper_bound_is_the_exact_one_sided_clopper_pearson_bound():
