@@ -371,12 +371,12 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
     from racing_lib.simulation import race
 
     if args.safety and args.planner == "racecraft":
-        raise CliError("--safety checks the plans of --planner soft; the racecraft "
-                       "planner's rows and terminal set are its check")
+        raise CliError("--safety checks the plans of --planner soft; racecraft has its rows")
     raceline_options = _raceline_options(args)
     weights = CostWeights(k_dt=0.0) if args.no_drafting_cost else CostWeights()
     options = NMPCOptions(weights=weights, max_opponents=min(max(args.opponents, 1), 3),
-                          codegen=args.codegen, horizon=args.horizon)
+                          codegen=args.codegen, horizon=args.horizon,
+                          body_edges=args.body_edges)
     _check_output("--animate", args.animate)
     _check_cache()
     track = _load_track(args)
@@ -395,7 +395,8 @@ def cmd_race(args: argparse.Namespace) -> dict[str, Any]:
                   "seed": args.seed, "drafting_cost": not args.no_drafting_cost,
                   "codegen": args.codegen, "horizon_s": round(options.horizon * options.dt, 3),
                   "safety": args.safety, "planner": args.planner,
-                  "prediction": args.prediction, "delay": args.delay, **log.summary(),
+                  "prediction": args.prediction, "delay": args.delay,
+                  "body_edges": args.body_edges, **log.summary(),
                   "planner_build_s": round(log.extra["planner_build_s"], 1)}
     if args.safety:
         result["brake_steps"] = int(log.extra["brake_steps"])
@@ -510,13 +511,14 @@ def _add_subcommands(sub: Any) -> None:
                         "(racing_lib.safety; ours, off by default); adds brake_steps")
     p.add_argument("--planner", choices=("soft", "racecraft"), default="soft",
                    help="Algorithm 1 with the soft keep-out wall (default) or with the side, "
-                        "follow and terminal rows (racing_lib.racecraft; ours, not yet clean: "
-                        "see the negative results)")
+                        "follow and terminal rows (racing_lib.racecraft, ours)")
     p.add_argument("--prediction", choices=("line", "driver"), default="line",
                    help="forecast the opponents along the raceline (default) or with their "
                         "own driver (racing_lib.forecast)")
     p.add_argument("--delay", action="store_true",
                    help="apply each control one step late, planned from the predicted state")
+    p.add_argument("--body-edges", action="store_true",
+                   help="keep the body, not only the centre, inside the edges")
 
     from racing_lib import sweep_cli  # its own module: cli.py keeps under 600 lines
     sweep_cli.add_parser(add("sweep", "race many seeded scenarios on Dask, each record "
