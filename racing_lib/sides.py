@@ -84,8 +84,7 @@ class RacecraftOptions:
         follow_gap: g_f, the follow row's standing gap beyond the overlap length [m]
             (default 2).
         brake_fraction: the share of the braking left by the friction ellipse that the
-            terminal set counts on [-] (default 1: all of the model's grip-limited
-            braking, which the plan itself may use).
+            terminal set counts on [-] (default 0.8).
         braking_ahead: how long past the plan's end the terminal set follows the brake
             in behind the target along the raceline's bends, the target slowing with its
             share of the line's speed (:class:`racing_lib.grip.BrakingAhead`) [s]
@@ -143,7 +142,7 @@ class RacecraftOptions:
     gate_rate: float = 2.0
     follow_time_gap: float = 0.2
     follow_gap: float = 2.0
-    brake_fraction: float = 1.0
+    brake_fraction: float = 0.8
     braking_ahead: float = 5.0
     penalty: float = 1e4
     feasibility_tol: float = 0.02
