@@ -95,7 +95,8 @@ BAD_NUMBERS = {
     + [("--opponent-speed", v) for v in ("0", "-0.5", "1.3", "nan", "inf", "０.９")]
     + [("--slide-weight", v) for v in ("nan", "inf", "-1")] + TRACK_LIMITS,
     "bench": [("--max-time", v) for v in ("-1", "0", "0.01", "0.99", "3601", "inf", "nan",
-                                          "1e999", "１")] + TRACK_LIMITS,
+                                          "1e999", "１")]
+    + [("--repeat", v) for v in ("0", "21", "1.5", "nan", "１")] + TRACK_LIMITS,
     "sweep": [("--count", v) for v in ("0", "-1", "10001", "1.5", "１")]
     + [("--workers", v) for v in ("0", "1.5", "１")]
     + [("--horizon", v) for v in ("1", "101")]
