@@ -14,6 +14,17 @@ def run(capsys, *args):
     return status, out, err
 
 
+@pytest.fixture
+def oval_csv(tmp_path, monkeypatch):
+    """The small oval of shapes.py as a CSV file, with a fresh raceline cache."""
+    from shapes import oval
+
+    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
+    path = tmp_path / "oval.csv"
+    oval().to_csv(path)
+    return path
+
+
 def test_track_json_reports_length_radius_and_widths(capsys):
     status, out, err = run(capsys, "track", "--track", "ims", "--json")
     assert status == 0 and err == ""
@@ -66,16 +77,14 @@ def test_braking_selects_the_paper_s_model_and_refuses_others(capsys, tmp_path, 
 
 
 @pytest.mark.slow
-def test_lap_json_prints_the_contract_fields(capsys, tmp_path, monkeypatch):
+def test_lap_json_prints_the_contract_fields(capsys, oval_csv):
     from shapes import oval
 
     from racing_lib.cli import STARTS
     from racing_lib.simulation import STARTS as LIBRARY_STARTS
 
     assert STARTS == LIBRARY_STARTS
-    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
-    track_csv = tmp_path / "oval.csv"
-    oval().to_csv(track_csv)
+    track_csv = oval_csv
     status, out, err = run(capsys, "lap", "--track", str(track_csv), "--cost", "contouring",
                            "--start", "offset", "--raceline", "mincurv", "--json")
     assert status == 0, err
@@ -94,12 +103,8 @@ def test_lap_refuses_zero_laps(capsys):
 
 
 @pytest.mark.slow
-def test_race_json_and_animation(capsys, tmp_path, monkeypatch):
-    from shapes import oval
-
-    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
-    track_csv = tmp_path / "oval.csv"
-    oval().to_csv(track_csv)
+def test_race_json_and_animation(capsys, tmp_path, monkeypatch, oval_csv):
+    track_csv = oval_csv
     page = tmp_path / "race.html"
     status, out, err = run(capsys, "race", "--track", str(track_csv), "--laps", "1",
                            "--opponents", "1", "--seed", "3", "--animate", str(page), "--json")
@@ -145,12 +150,8 @@ def test_a_negative_slide_weight_exits_2_naming_the_option(capsys, command):
 
 
 @pytest.mark.slow
-def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, monkeypatch):
-    from shapes import oval
-
-    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
-    track_csv = tmp_path / "oval.csv"
-    oval().to_csv(track_csv)
+def test_bench_json_compares_configurations_on_the_same_run(capsys, monkeypatch, oval_csv):
+    track_csv = oval_csv
     from racing_lib import bench
 
     # The default configuration with interpreted derivatives: compiling them would take
@@ -171,12 +172,8 @@ def test_bench_json_compares_configurations_on_the_same_run(capsys, tmp_path, mo
     assert result["speedup_vs_paper"]["paper"] == 1.0
 
 
-def test_bench_repeat_reports_the_median_of_its_runs(capsys, tmp_path, monkeypatch):
-    from shapes import oval
-
-    monkeypatch.setenv("RACING_LIB_CACHE", str(tmp_path))
-    track_csv = tmp_path / "oval.csv"
-    oval().to_csv(track_csv)
+def test_bench_repeat_reports_the_median_of_its_runs(capsys, oval_csv):
+    track_csv = oval_csv
     status, out, err = run(capsys, "bench", "--track", str(track_csv), "--configs", "tuned",
                            "--max-time", "1.0", "--repeat", "3", "--json")
     assert status == 0, err
