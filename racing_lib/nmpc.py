@@ -67,7 +67,7 @@ from racing_lib.grip import MIN_BRAKE_SHARE, BrakingAhead, braking_share
 from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline, cache_dir
 from racing_lib.track import Track
-from racing_lib.tracking import LineFollower
+from racing_lib.tracking import LineFollower, TrackingGains, rollout
 from racing_lib.vehicle import N_CONTROLS, N_STATES, braking_deceleration, forces, model, rk4
 
 log = logging.getLogger(__name__)
@@ -495,6 +495,8 @@ class Planner:
         self.failed_in_row = 0
         self._driver = LineFollower(line, car, speed_fraction=opt.recovery_speed
                                     * opt.speed_margin)
+        self._cold_from_driver = False
+        self._rollout_step: Any = None
         N = opt.horizon
         room_left, room_right = _room(line, track, car, opt.edge_margin)
         self._room_left, self._room_right = room_left, room_right
@@ -774,6 +776,26 @@ class Planner:
         U = np.tile(u_prev, (N, 1))
         return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (N + 1))]
 
+    def recover_with(self, gains: TrackingGains, cold_start: bool = True) -> None:
+        """Let a driver with ``gains`` steer the recovery steps (see :meth:`solve`), and
+        with ``cold_start`` begin a solve that has no warm start from its rollout
+        (:meth:`driver_guess`) instead of the raceline (:meth:`initial_guess`)."""
+        opt = self.options
+        self._driver = LineFollower(self.line, self.car, gains=gains,
+                                    speed_fraction=opt.recovery_speed * opt.speed_margin)
+        self._cold_from_driver = bool(cold_start)
+
+    def driver_guess(self, state: np.ndarray, s0: float, u_prev: np.ndarray) -> np.ndarray:
+        """The recovery driver's rollout from the car's state (``z`` layout): a start
+        the dynamics agree with, where the raceline guess puts an off-line car on the
+        line at once."""
+        opt = self.options
+        if self._rollout_step is None:
+            self._rollout_step = model(self.car).step_function(opt.dt, opt.substeps)
+        X, U = rollout(self._driver, self._rollout_step, state, s0, float(u_prev[0]),
+                       opt.horizon, opt.dt)
+        return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (opt.horizon + 1))]
+
     def _s_guess(self, z: np.ndarray, s0: float) -> np.ndarray:
         N = self.options.horizon
         X = z[:self._n_x].reshape(N + 1, N_STATES)
@@ -914,6 +936,8 @@ class Planner:
             z0 = np.asarray(guess, dtype=float)
         elif self._z_prev is not None:
             z0 = self._shifted(self._z_prev, state)
+        elif self._cold_from_driver:
+            z0 = self.driver_guess(state, s0, u_prev)
         else:
             z0 = self.initial_guess(state, s0, u_prev)
         z0 = _fit(z0, n_z)  # a plan of an NLP with or without the racecraft slacks

@@ -68,7 +68,7 @@ from racing_lib.params import VehicleParams
 from racing_lib.raceline import Raceline
 from racing_lib.sides import MODES, RacecraftOptions
 from racing_lib.track import Track
-from racing_lib.tracking import LineFollower, TrackingGains
+from racing_lib.tracking import LineFollower, TrackingGains, rollout
 from racing_lib.vehicle import N_CONTROLS, N_STATES, model
 
 
@@ -80,8 +80,8 @@ def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
     raceline driver of :mod:`racing_lib.tracking` at the car's lateral offset, at the
     planner's speed ceiling, keeping its gap to the target's forecast (a car alongside
     it has a negative gap, so it drops back at its offset). With ``track`` the offset is
-    kept ``keep`` metres [m] plus the car's half width inside the edges. It brakes only
-    with the grip the turn leaves (``TrackingGains.grip_limited``)."""
+    kept ``keep`` metres [m] plus the car's half width inside the edges. It drives and
+    brakes only with the grip the turn leaves (``TrackingGains.grip_limited``)."""
     N, dt = options.horizon, options.dt
     forecast = target.forecast(N, dt)
     offset = float(line.lateral_error(state[0], state[1], s0))
@@ -93,19 +93,14 @@ def follow_trajectory(state: np.ndarray, u_prev: np.ndarray, target: Opponent,
     driver = LineFollower(line, car, offset=offset,
                           speed_fraction=min(options.speed_margin, 1.2),
                           gains=TrackingGains(grip_limited=True))
-    step = model(car).step_function(dt, options.substeps)
-    X = np.empty((N + 1, N_STATES))
-    U = np.empty((N, N_CONTROLS))
-    X[0] = state
-    delta, s = float(u_prev[0]), float(s0)
     half = 0.5 * (target.length + car.length)
-    for k in range(N):
-        x = X[k]
+
+    def ahead(k: int, x: np.ndarray) -> tuple[float, float]:
         dx, _ = to_frame(x[0], x[1], *forecast[k, :3])
-        U[k] = driver.control(x, s, delta, dt, ahead=(-dx - half, float(forecast[k, 3])))
-        delta = float(U[k, 0])
-        X[k + 1] = np.asarray(step(x, U[k], 1.0)).ravel()
-        s += float(np.hypot(x[3], x[4])) * dt
+        return -dx - half, float(forecast[k, 3])
+
+    X, U = rollout(driver, model(car).step_function(dt, options.substeps), state, s0,
+                   float(u_prev[0]), N, dt, ahead)
     return np.r_[X.ravel(), U.ravel(), np.zeros(2 * (N + 1))]
 
 
@@ -169,6 +164,8 @@ class RacecraftPlanner(OvertakingPlanner):
                  share: RacecraftPlanner | None = None):
         super().__init__(line, track, car, options, overtaking, share)
         self.racecraft = racecraft or RacecraftOptions()
+        if self.racecraft.grip_recovery:
+            self.main.recover_with(TrackingGains(grip_limited=True))
         self.dropped = 0
         self.guarded = 0
         self.edge_relaxed = 0

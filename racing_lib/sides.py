@@ -115,6 +115,10 @@ class RacecraftOptions:
             allows, where the guard's driver brakes only with the grip the turn leaves.
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
+        grip_recovery: the main planner's recovery driver drives and brakes only with
+            the grip the turn leaves (``TrackingGains.grip_limited``), and its solves
+            without a warm start begin from that driver's rollout (default True; False:
+            the plain driver and the raceline start of the soft planner).
         keep_committed_sides: no side closes for a car that can no longer brake in behind
             the target (the follow row after braking fails now) (default False).
         engage_time: the rows of an opponent ahead start when the car would reach it
@@ -160,6 +164,7 @@ class RacecraftOptions:
     short_follow: bool = True
     guard_steps: int = 5
     keep_committed_sides: bool = False
+    grip_recovery: bool = True
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",

@@ -39,9 +39,11 @@ class TrackingGains:
             in seconds at the driver's speed, plus ``min_gap`` [s].
         min_gap: the shortest bumper-to-bumper gap kept to a car ahead [m].
         gap_gain: speed target per metre of gap error while following [1/s].
-        grip_limited: brake only with the grip the turn leaves (the friction ellipse of
-            :func:`racing_lib.vehicle.braking_share`, at the car's v_x r), at least
-            ``min_brake`` of full braking (default False: brake as the speed error asks).
+        grip_limited: drive and brake only with the grip the turn leaves (the friction
+            ellipse of :func:`racing_lib.grip.braking_share`, at the car's v_x r):
+            braking at least ``min_brake`` of full braking, and no throttle at the
+            lateral limit, so that a sliding car is not spun by its rear tyres (default
+            False: drive and brake as the speed error asks).
         min_brake: see ``grip_limited`` [-] (default 0.1).
     """
 
@@ -135,10 +137,41 @@ class LineFollower:
             v_target = min(v_target, v_ahead + g.gap_gain * (gap - g.min_gap
                                                              - g.time_gap * speed))
         command = speed_command(speed, v_target, g)
-        if g.grip_limited and command < 0:
+        if g.grip_limited:
             share = float(braking_share(speed, float(state[3]) * float(state[5]), self.car))
-            command = max(command, -max(share, g.min_brake))
+            command = float(np.clip(command, -max(share, g.min_brake), share))
         return np.array([delta, command])
+
+
+def rollout(driver: LineFollower, step: Any, state: Any, s0: float, delta: float,
+            horizon: int, dt: float, ahead: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """``driver`` driving the model for ``horizon`` steps from ``state``.
+
+    Args:
+        driver: the driver.
+        step: the model's step, ``step(x, u, alpha_cd) -> x_next`` over ``dt``.
+        state: [X, Y, phi, v_x, v_y, r] now; its raceline arc length is ``s0`` [m].
+        delta: the steering angle applied last [rad] (for the rate limit).
+        horizon: N, the number of steps.
+        dt: the step [s].
+        ahead: ``ahead(k, x)``: the driver's (gap [m], speed [m/s]) to a car ahead at
+            step k and state x, or None (default: no car).
+
+    Returns:
+        The (N + 1, 6) states and the (N, 2) inputs [delta, D].
+    """
+    n_states = len(np.ravel(state))
+    X = np.empty((horizon + 1, n_states))
+    U = np.empty((horizon, 2))
+    X[0] = np.ravel(state)
+    s = float(s0)
+    for k in range(horizon):
+        x = X[k]
+        U[k] = driver.control(x, s, delta, dt, ahead=None if ahead is None else ahead(k, x))
+        delta = float(U[k, 0])
+        X[k + 1] = np.asarray(step(x, U[k], 1.0)).ravel()
+        s += float(np.hypot(x[3], x[4])) * dt
+    return X, U
 
 
 class DefendingFollower(LineFollower):

@@ -308,6 +308,43 @@ def test_a_grip_limited_driver_brakes_only_with_the_grip_the_turn_leaves(oval_mi
     assert 0.2 < share < 0.6
 
 
+def test_a_grip_limited_driver_gives_no_throttle_at_the_lateral_limit(oval_mincurv):
+    from racing_lib.grip import braking_share
+    from racing_lib.tracking import TrackingGains
+
+    _, line = oval_mincurv
+    x = start_state(line, 100.0, speed=20.0)  # far below the line's speed: full throttle
+    gains = TrackingGains(grip_limited=True)
+    assert LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)[1] > 0.99
+    x[5] = 0.7 * 18.5 / 20.0  # turning at about 70 % of the lateral limit
+    share = float(braking_share(20.0, x[3] * x[5], CAR))
+    limited = LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)
+    assert 0.0 < share < 1.0 and limited[1] == pytest.approx(share)
+    x[5] = 1.5 * 18.5 / 20.0  # sliding beyond it: no throttle at all
+    assert LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)[1] == 0.0
+    assert LineFollower(line, CAR).control(x, 100.0, 0.0, 0.04)[1] == 1.0  # the plain one
+
+
+def test_the_racecraft_planner_starts_cold_from_its_drivers_rollout(oval_mincurv):
+    track, line = oval_mincurv
+    x0 = start_state(line, 50.0, speed=40.0)
+    x0[:2] += 4.0 * np.array([-line.tangent(50.0)[1], line.tangent(50.0)[0]])  # 4 m left
+    racecraft = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
+    z = racecraft.main.driver_guess(x0, 50.0, np.zeros(2))
+    N = racecraft.options.horizon
+    X = z[:6 * (N + 1)].reshape(N + 1, 6)
+    U = z[6 * (N + 1):6 * (N + 1) + 2 * N].reshape(N, 2)
+    step = model(CAR).step_function(racecraft.options.dt, racecraft.options.substeps)
+    assert np.allclose(X[0], x0)
+    assert np.allclose(X[1:], [np.asarray(step(X[k], U[k], 1.0)).ravel() for k in range(N)])
+    offsets = [abs(float(line.lateral_error(x[0], x[1], 50.0 + 40.0 * 0.04 * k)))
+               for k, x in enumerate(X)]
+    assert offsets[-1] < offsets[0] - 0.5  # it steers back towards the line
+    soft = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                            racecraft=RacecraftOptions(grip_recovery=False))
+    assert racecraft.main._cold_from_driver and not soft.main._cold_from_driver
+
+
 def test_a_target_closed_on_fast_is_engaged_before_the_plan_comes_near_it(oval_mincurv):
     track, line = oval_mincurv
     planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
