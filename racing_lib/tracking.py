@@ -41,8 +41,8 @@ class TrackingGains:
         gap_gain: speed target per metre of gap error while following [1/s].
         grip_limited: drive and brake only with the grip the turn leaves (the friction
             ellipse of :func:`racing_lib.grip.braking_share`, at the car's v_x r):
-            braking at least ``min_brake`` of full braking, and no throttle at the
-            lateral limit, so that a sliding car is not spun by its rear tyres (default
+            braking at least ``min_brake`` of full braking, and no throttle beyond the
+            lateral limit, where the car slides and throttle would spin it (default
             False: drive and brake as the speed error asks).
         min_brake: see ``grip_limited`` [-] (default 0.1).
     """
@@ -139,7 +139,9 @@ class LineFollower:
         command = speed_command(speed, v_target, g)
         if g.grip_limited:
             share = float(braking_share(speed, float(state[3]) * float(state[5]), self.car))
-            command = float(np.clip(command, -max(share, g.min_brake), share))
+            # A car turning beyond its lateral limit slides: throttle would spin it.
+            command = float(np.clip(command, -max(share, g.min_brake),
+                                    1.0 if share > 0.0 else 0.0))
         return np.array([delta, command])
 
 

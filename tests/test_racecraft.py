@@ -308,19 +308,17 @@ def test_a_grip_limited_driver_brakes_only_with_the_grip_the_turn_leaves(oval_mi
     assert 0.2 < share < 0.6
 
 
-def test_a_grip_limited_driver_gives_no_throttle_at_the_lateral_limit(oval_mincurv):
-    from racing_lib.grip import braking_share
+def test_a_grip_limited_driver_gives_no_throttle_beyond_the_lateral_limit(oval_mincurv):
     from racing_lib.tracking import TrackingGains
+    from racing_lib.vehicle import lateral_limit
 
     _, line = oval_mincurv
     x = start_state(line, 100.0, speed=20.0)  # far below the line's speed: full throttle
     gains = TrackingGains(grip_limited=True)
-    assert LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)[1] > 0.99
-    x[5] = 0.7 * 18.5 / 20.0  # turning at about 70 % of the lateral limit
-    share = float(braking_share(20.0, x[3] * x[5], CAR))
-    limited = LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)
-    assert 0.0 < share < 1.0 and limited[1] == pytest.approx(share)
-    x[5] = 1.5 * 18.5 / 20.0  # sliding beyond it: no throttle at all
+    limit = lateral_limit(CAR, 20.0)
+    x[5] = 0.9 * limit / x[3]  # turning at 90 % of the lateral limit: still full throttle
+    assert LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)[1] == 1.0
+    x[5] = 1.2 * limit / x[3]  # sliding beyond it: no throttle at all
     assert LineFollower(line, CAR, gains=gains).control(x, 100.0, 0.0, 0.04)[1] == 0.0
     assert LineFollower(line, CAR).control(x, 100.0, 0.0, 0.04)[1] == 1.0  # the plain one
 
