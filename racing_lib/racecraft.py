@@ -285,7 +285,8 @@ class RacecraftPlanner(OvertakingPlanner):
             self.memory.clear()
             self._last_target = None
             self._fresh = set()
-            plan = self.main.solve(state, s0, u_prev, in_view, alpha_cd)
+            held = [] if self.racecraft.solo_straight else in_view
+            plan = self.main.solve(state, s0, u_prev, held, alpha_cd)
             return Decision(plan, None, "straight", {}, False)
         target_id = ids[seen[near]]
         if target_id != self._last_target or not self.overtaking.memory:

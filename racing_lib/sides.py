@@ -115,6 +115,10 @@ class RacecraftOptions:
             allows, where the guard's driver brakes only with the grip the turn leaves.
         guard_steps: steps in a row the last applied plan goes on when every candidate is
             dropped, before the follow driver steers (default 5).
+        solo_straight: with no target engaged and no planned position within T_d of
+            an opponent's, the main planner plans without the opponents (default True:
+            none can be reached within the horizon, and their soft keep-out only slows
+            the solve; False: with them, as the soft planner).
         grip_recovery: the main planner's recovery driver drives and brakes only with
             the grip the turn leaves (``TrackingGains.grip_limited``), and its solves
             without a warm start begin from that driver's rollout (default True; False:
@@ -165,6 +169,7 @@ class RacecraftOptions:
     guard_steps: int = 5
     keep_committed_sides: bool = False
     grip_recovery: bool = True
+    solo_straight: bool = True
 
     def __post_init__(self) -> None:
         for name in ("side_clearance", "length_margin", "follow_time_gap", "follow_gap",

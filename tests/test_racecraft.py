@@ -343,6 +343,26 @@ def test_the_racecraft_planner_starts_cold_from_its_drivers_rollout(oval_mincurv
     assert racecraft.main._cold_from_driver and not soft.main._cold_from_driver
 
 
+@pytest.mark.parametrize("solo", [True, False])
+def test_with_no_target_engaged_the_main_planner_plans_alone(oval_mincurv, solo):
+    track, line = oval_mincurv
+    planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1),
+                               racecraft=RacecraftOptions(solo_straight=solo))
+    x0 = start_state(line, 0.0, speed=50.0)
+    pred = predict_along(line, 60.0, 0.0, 50.0, 25, 0.04)  # 60 m ahead, as fast
+    held: list[int] = []
+    solve = planner.main.solve
+
+    def recording(state, s0, u_prev, opponents, alpha_cd=None, **kwargs):
+        held.append(len(opponents))
+        return solve(state, s0, u_prev, opponents, alpha_cd, **kwargs)
+
+    planner.main.solve = recording
+    step = planner.step(x0, 0.0, np.zeros(2), [Opponent(*pred[0, :3], 50.0, prediction=pred,
+                                                        s=60.0)])
+    assert step.direction == "straight" and held == [0 if solo else 1]
+
+
 def test_a_target_closed_on_fast_is_engaged_before_the_plan_comes_near_it(oval_mincurv):
     track, line = oval_mincurv
     planner = RacecraftPlanner(line, track, CAR, NMPCOptions(max_opponents=1))
